@@ -169,8 +169,9 @@ fn rerun(
     plan: &Plan,
     baseline: &SimOutput,
     ids: &HashMap<u32, u32>,
+    every: u32,
 ) -> Result<SimOutput, SimError> {
-    let mut rec = Recorder::new(plan.window_start, plan.horizon);
+    let mut rec = Recorder::new(plan.window_start, plan.horizon).every(every);
     while w.frame < plan.horizon {
         w.step(&plan.actions)?;
         rec.record(&w);
@@ -199,7 +200,7 @@ pub fn intervene(
 ) -> Result<SimOutput, SimError> {
     let p = plan(baseline, case, treatment, delta)?;
     let w = world_before(baseline, p.window_start)?;
-    rerun(w, &p, baseline, &id_map(baseline))
+    rerun(w, &p, baseline, &id_map(baseline), 1)
 }
 
 /// Many interventions on one baseline: one pass to take all snapshots, then the short
@@ -207,6 +208,19 @@ pub fn intervene(
 pub fn intervene_batch(
     baseline: &SimOutput,
     requests: &[InterventionRequest],
+) -> Vec<Result<SimOutput, SimError>> {
+    intervene_batch_every(baseline, requests, 1)
+}
+
+/// [`intervene_batch`] whose outputs hold only the frames that are multiples of `every`
+/// (the simulation itself still runs at 25 Hz, so the kept rows are bit-identical to the
+/// full run's). With `every = DECIMATION` the outputs give exactly the same
+/// [`crate::to_recording`] as the full outputs, about 5× cheaper to record; their own
+/// lane-change logs are then only resolved to 5 Hz.
+pub fn intervene_batch_every(
+    baseline: &SimOutput,
+    requests: &[InterventionRequest],
+    every: u32,
 ) -> Vec<Result<SimOutput, SimError>> {
     let plans: Vec<Result<Plan, SimError>> = requests
         .iter()
@@ -251,7 +265,7 @@ pub fn intervene_batch(
             let w = snaps.get(&p.window_start).cloned().ok_or_else(|| {
                 SimError::NotApplicable(failure.clone().unwrap_or_else(|| "no snapshot".into()))
             })?;
-            rerun(w, &p, baseline, &ids)
+            rerun(w, &p, baseline, &ids, every)
         })
         .collect()
 }
@@ -292,7 +306,7 @@ pub fn true_effects<F>(
 where
     F: Fn(&SimOutput, &LaneChangeLogEntry) -> Option<f64> + Sync,
 {
-    effects_impl(baseline, cases, treatments, delta, |sim, case, _| {
+    effects_impl(baseline, cases, treatments, delta, 1, |sim, case, _| {
         outcome(sim, case).map(|y| (y, None))
     })
 }
@@ -314,9 +328,34 @@ pub fn true_effects_measured<F>(
 where
     F: Fn(&SimOutput, &LaneChangeLogEntry, Treatment) -> Option<(f64, f64)> + Sync,
 {
-    effects_impl(baseline, cases, treatments, delta, |sim, case, t| {
+    effects_impl(baseline, cases, treatments, delta, 1, |sim, case, t| {
         measure(sim, case, t).map(|(y, tv)| (y, Some(tv)))
     })
+}
+
+/// [`true_effects_measured`] for a `measure` that reads only the 5 Hz road-frame recording
+/// ([`crate::to_recording`], as the extractor does): the intervened outputs it gets hold
+/// only the frames that recording keeps, so the effects are identical and the re-runs about
+/// twice as fast (recording all 25 Hz frames with their neighbour search costs about as much
+/// as simulating them).
+pub fn true_effects_measured_5hz<F>(
+    baseline: &SimOutput,
+    cases: &[usize],
+    treatments: &[Treatment],
+    delta: f64,
+    measure: F,
+) -> Vec<TrueEffect>
+where
+    F: Fn(&SimOutput, &LaneChangeLogEntry, Treatment) -> Option<(f64, f64)> + Sync,
+{
+    effects_impl(
+        baseline,
+        cases,
+        treatments,
+        delta,
+        crate::recording::DECIMATION,
+        |sim, case, t| measure(sim, case, t).map(|(y, tv)| (y, Some(tv))),
+    )
 }
 
 fn effects_impl<F>(
@@ -324,6 +363,7 @@ fn effects_impl<F>(
     cases: &[usize],
     treatments: &[Treatment],
     delta: f64,
+    every: u32,
     eval: F,
 ) -> Vec<TrueEffect>
 where
@@ -344,7 +384,7 @@ where
             }
         }
     }
-    let runs = intervene_batch(baseline, &reqs);
+    let runs = intervene_batch_every(baseline, &reqs, every);
     let ys: Vec<Option<(f64, Option<f64>)>> = runs
         .par_iter()
         .zip(reqs.par_iter())
@@ -502,7 +542,7 @@ mod tests {
         let mut p = plan(&b, &case, Treatment::LongSpeed(Role::Lc), 1.0).unwrap();
         p.actions[0].idx = other.index;
         let w = world_before(&b, p.window_start).unwrap();
-        let r = rerun(w, &p, &b, &id_map(&b)).unwrap();
+        let r = rerun(w, &p, &b, &id_map(&b), 1).unwrap();
         for id in [case.vehicle, case.fo, case.ft, case.bt] {
             let got: Vec<_> = r.track(id).unwrap().rows.clone();
             let want: Vec<_> = b
@@ -583,6 +623,36 @@ mod tests {
             );
         }
         assert!(true_effects(&b, &[k], &t, 0.0, gap_outcome).is_empty());
+    }
+
+    #[test]
+    fn decimated_reruns_give_the_same_5hz_recording() {
+        let b = base();
+        let (k, _) = case_of(&b);
+        let reqs: Vec<InterventionRequest> = [
+            Treatment::LongSpeed(Role::Ft),
+            Treatment::LatSpeed(Role::Lc),
+        ]
+        .into_iter()
+        .map(|treatment| InterventionRequest {
+            case: k,
+            treatment,
+            delta: 0.5,
+        })
+        .collect();
+        let full = intervene_batch(&b, &reqs);
+        let five = intervene_batch_every(&b, &reqs, crate::recording::DECIMATION);
+        for (f, d) in full.iter().zip(&five) {
+            let (f, d) = (f.as_ref().unwrap(), d.as_ref().unwrap());
+            assert!(
+                d.num_rows() * 4 < f.num_rows(),
+                "{} vs {}",
+                d.num_rows(),
+                f.num_rows()
+            );
+            let (rf, rd) = (crate::to_recording(f), crate::to_recording(d));
+            assert_eq!(rf.tracks, rd.tracks);
+        }
     }
 
     #[test]

@@ -36,8 +36,8 @@ pub use highd::{
     HighdFiles, SimulationRecord, resimulate, simulated_recordings, to_highd_files, write_highd,
 };
 pub use intervene::{
-    InterventionRequest, Treatment, TrueEffect, intervene, intervene_batch, true_effects,
-    true_effects_measured,
+    InterventionRequest, Treatment, TrueEffect, intervene, intervene_batch, intervene_batch_every,
+    true_effects, true_effects_measured, true_effects_measured_5hz,
 };
 pub use output::{LaneChangeLogEntry, SimOutput, SimTrack, TrackRow};
 pub use recording::{SimSource, to_recording};

@@ -654,6 +654,8 @@ struct VehMeta {
 pub(crate) struct Recorder {
     pub from: i64,
     pub to: i64,
+    /// Only frames that are multiples of `every` are recorded (1: every frame).
+    every: i64,
     rows: Vec<Vec<TrackRow>>,
     meta: Vec<Option<VehMeta>>,
     scratch: Vec<(usize, TrackRow, f64)>,
@@ -664,15 +666,23 @@ impl Recorder {
         Recorder {
             from,
             to,
+            every: 1,
             rows: Vec::new(),
             meta: Vec::new(),
             scratch: Vec::new(),
         }
     }
 
+    /// Records only the frames that are multiples of `every` (e.g. the 5 Hz frames that
+    /// [`crate::to_recording`] keeps), skipping the neighbour search of all others.
+    pub fn every(mut self, every: u32) -> Self {
+        self.every = every.max(1) as i64;
+        self
+    }
+
     pub fn record(&mut self, w: &World) {
         let f = w.frame;
-        if f < self.from || f > self.to || f < 1 {
+        if f < self.from || f > self.to || f < 1 || f % self.every != 0 {
             return;
         }
         let geo = &w.geo;

@@ -11,7 +11,7 @@ use cautraj_core::{CaseId, FeatureTable, InteractionRisk, LaneChange};
 use cautraj_ingest::{Aggregate, ExtractConfig, extract_recording, feature_table};
 use cautraj_sim::{
     LaneChangeLogEntry, SimOutput, Treatment, resimulate, simulated_recordings, to_recording,
-    true_effects_measured,
+    true_effects_measured_5hz,
 };
 use clap::Args;
 
@@ -100,8 +100,8 @@ pub fn recording_truth(
     let (long, lat): (Vec<Treatment>, Vec<Treatment>) = treatments
         .iter()
         .partition(|t| matches!(t, Treatment::LongSpeed(_)));
-    let mut effects = true_effects_measured(baseline, &log_idx, &long, delta.long, measure);
-    effects.extend(true_effects_measured(
+    let mut effects = true_effects_measured_5hz(baseline, &log_idx, &long, delta.long, measure);
+    effects.extend(true_effects_measured_5hz(
         baseline, &log_idx, &lat, delta.lat, measure,
     ));
     let mut out = vec![vec![None; treatments.len()]; ids.len()];
