@@ -10,6 +10,7 @@
 //! any causal or planning work, or panic on bad input: every malformed file yields an
 //! [`IngestError`] that names the file, row and column. polars stays confined to this crate.
 
+pub mod cases;
 mod csvscan;
 pub mod error;
 pub mod extract;
@@ -17,6 +18,7 @@ pub mod features;
 pub mod highd;
 pub mod output;
 
+pub use cases::read_cases;
 pub use error::IngestError;
 pub use extract::{
     Aggregate, AlongsidePolicy, ExtractConfig, Extraction, RejectedCase, Rejection,

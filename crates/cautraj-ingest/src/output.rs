@@ -189,7 +189,7 @@ pub fn trajectories_frame(
     let mut role = Vec::with_capacity(n);
     let mut stage = Vec::with_capacity(n);
     let mut vid = Vec::with_capacity(n);
-    let mut cols: [Vec<f64>; 8] = std::array::from_fn(|_| Vec::with_capacity(n));
+    let mut cols: [Vec<f64>; 10] = std::array::from_fn(|_| Vec::with_capacity(n));
     let mut is: [Vec<f64>; 3] = std::array::from_fn(|_| Vec::with_capacity(n));
     for (ci, c) in cases.iter().enumerate() {
         let series = risk.map(|r| c.interaction_series(r));
@@ -213,10 +213,18 @@ pub fn trajectories_frame(
                 } else {
                     2
                 });
-                for (dst, v) in
-                    cols.iter_mut()
-                        .zip([s.t, s.s, s.d, s.vs, s.vd, s.a_s, s.a_d, s.lane as f64])
-                {
+                for (dst, v) in cols.iter_mut().zip([
+                    s.t,
+                    s.s,
+                    s.d,
+                    s.vs,
+                    s.vd,
+                    s.a_s,
+                    s.a_d,
+                    s.lane as f64,
+                    s.length,
+                    s.width,
+                ]) {
                     dst.push(v);
                 }
                 if let Some(se) = &series {
@@ -233,11 +241,16 @@ pub fn trajectories_frame(
         Column::new("vehicle_id".into(), vid),
         Column::new("stage".into(), stage),
     ];
-    for (name, v) in ["t", "s", "d", "vs", "vd", "as", "ad", "lane"]
-        .into_iter()
-        .zip(cols)
-    {
-        out.push(Column::new(name.into(), v));
+    let names = [
+        "t", "s", "d", "vs", "vd", "as", "ad", "lane", "length", "width",
+    ];
+    for (name, v) in names.into_iter().zip(cols) {
+        if name == "lane" {
+            let lanes: Vec<i32> = v.iter().map(|&x| x as i32).collect();
+            out.push(Column::new(name.into(), lanes));
+        } else {
+            out.push(Column::new(name.into(), v));
+        }
     }
     if risk.is_some() {
         for (name, v) in ["is_fo", "is_ft", "is_bt"].into_iter().zip(is) {
@@ -261,10 +274,13 @@ pub struct OutputPaths {
     pub lane_changes_parquet: PathBuf,
     pub lane_changes_csv: PathBuf,
     pub trajectories: PathBuf,
+    /// One row per case: what `trajectories.parquet` needs to restore every [`LaneChange`].
+    pub cases: PathBuf,
     pub rejections: PathBuf,
 }
 
-/// Writes `lane_changes.parquet` / `.csv`, `trajectories.parquet` and `rejections.json`.
+/// Writes `lane_changes.parquet` / `.csv`, `trajectories.parquet`, `cases.parquet` and
+/// `rejections.json` (read the cases back with [`crate::read_cases`]).
 pub fn write_outputs(
     dir: &Path,
     ex: &Extraction,
@@ -274,12 +290,15 @@ pub fn write_outputs(
     let paths = OutputPaths {
         lane_changes_parquet: dir.join("lane_changes.parquet"),
         lane_changes_csv: dir.join("lane_changes.csv"),
-        trajectories: dir.join("trajectories.parquet"),
+        trajectories: dir.join(crate::cases::TRAJECTORIES_FILE),
+        cases: dir.join(crate::cases::CASES_FILE),
         rejections: dir.join("rejections.json"),
     };
     // build everything first, then write: an error building leaves no file at all
     let mut traj = trajectories_frame(&ex.lane_changes, risk)
         .map_err(|e| IngestError::write(&paths.trajectories, e))?;
+    let mut cases = crate::cases::cases_frame(&ex.lane_changes)
+        .map_err(|e| IngestError::write(&paths.cases, e))?;
     let report = RejectionReport {
         candidates: ex.candidates,
         valid: ex.lane_changes.len(),
@@ -293,6 +312,12 @@ pub fn write_outputs(
     write_atomic(&paths.trajectories, |f| {
         ParquetWriter::new(f)
             .finish(&mut traj)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    })?;
+    write_atomic(&paths.cases, |f| {
+        ParquetWriter::new(f)
+            .finish(&mut cases)
             .map(|_| ())
             .map_err(|e| e.to_string())
     })?;

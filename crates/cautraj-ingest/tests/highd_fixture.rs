@@ -148,7 +148,12 @@ fn outputs_round_trip_and_match_golden() {
         .unwrap()
         .map(|e| e.unwrap().file_name().into_string().unwrap())
         .collect();
-    assert_eq!(names.len(), 4, "{names:?}");
+    assert_eq!(names.len(), 5, "{names:?}");
+    // the cases come back bit for bit
+    assert_eq!(
+        cautraj_ingest::read_cases(dir.path()).unwrap(),
+        ex.lane_changes
+    );
 
     // golden table (regenerate with UPDATE_GOLDEN=1 after an intended change)
     let golden = fixture_dir().join("expected/lane_changes.csv");
@@ -186,4 +191,49 @@ fn recording_selection_and_missing_recordings() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("no recording files"), "{err}");
+}
+
+/// Simulated traffic gives many cases with every role present: all of them survive the
+/// write / read round trip exactly, and a damaged file gives a located error.
+#[test]
+fn cases_round_trip_on_simulated_traffic_and_bad_files_are_located() {
+    let cfg = cautraj_sim::SimConfig {
+        duration_s: 600.0,
+        section_length: 800.0,
+        ..cautraj_sim::SimConfig::default()
+    };
+    let sim = cautraj_sim::simulate_recording(&cfg, 5, 1).unwrap();
+    let rec = cautraj_sim::to_recording(&sim);
+    let ex = extract_recording(&rec, &ExtractConfig::default());
+    assert!(
+        ex.lane_changes.len() >= 3,
+        "{} cases",
+        ex.lane_changes.len()
+    );
+    let table = feature_table(&ex.lane_changes, cautraj_ingest::Aggregate::Mean, None);
+    let dir = tempfile::tempdir().unwrap();
+    write_outputs(dir.path(), &ex, &table, None).unwrap();
+    let back = cautraj_ingest::read_cases(dir.path()).unwrap();
+    assert_eq!(back, ex.lane_changes);
+
+    // a missing folder, and a cases file without the `side` column
+    let missing = cautraj_ingest::read_cases(&dir.path().join("nope")).unwrap_err();
+    assert!(
+        missing
+            .to_string()
+            .contains("cases.parquet: file not found"),
+        "{missing}"
+    );
+    let cases_path = dir.path().join("cases.parquet");
+    let mut df = cautraj_ingest::cases::cases_frame(&ex.lane_changes).unwrap();
+    let _ = df.drop_in_place("side").unwrap();
+    cautraj_ingest::output::write_atomic(&cases_path, |f| {
+        polars::prelude::ParquetWriter::new(f)
+            .finish(&mut df)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    })
+    .unwrap();
+    let e = cautraj_ingest::read_cases(dir.path()).unwrap_err();
+    assert!(e.to_string().contains("missing column `side`"), "{e}");
 }

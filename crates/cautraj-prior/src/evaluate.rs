@@ -675,6 +675,18 @@ pub fn evaluate(
     table: &FeatureTable,
     cfg: &EvalConfig,
 ) -> Result<Evaluation, PriorError> {
+    evaluate_with_progress(cases, prior, table, cfg, &|| {})
+}
+
+/// [`evaluate`], calling `on_case` once after each case is planned (from the worker
+/// threads, in any order), e.g. to advance a progress bar.
+pub fn evaluate_with_progress(
+    cases: &[LaneChange],
+    prior: Option<&PriorWeights>,
+    table: &FeatureTable,
+    cfg: &EvalConfig,
+    on_case: &(dyn Fn() + Sync),
+) -> Result<Evaluation, PriorError> {
     let start = Instant::now();
     let causal = CausalMpc::new(cfg.causal.clone(), SvWeights::zero())?;
     let risk = InteractionStrength::default();
@@ -684,7 +696,11 @@ pub fn evaluate(
         .par_iter()
         .zip(weights.into_par_iter())
         .enumerate()
-        .map(|(i, (lc, w))| eval_case(i, lc, w, &causal, &risk, cfg.keep_traces))
+        .map(|(i, (lc, w))| {
+            let r = eval_case(i, lc, w, &causal, &risk, cfg.keep_traces);
+            on_case();
+            r
+        })
         .collect();
     let mut failures = Failures::default();
     for r in &results {

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
-use cautraj_prior::{PriorConfig, train_prior};
+use cautraj_prior::{EvalConfig, GainGrid, PriorConfig, train_prior, tune_gains};
 use clap::Args;
 
 #[derive(Args, Debug)]
@@ -20,6 +20,14 @@ pub struct WeightsArgs {
     /// Prior settings as JSON (fields of cautraj_prior::PriorConfig).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Output folder of `cautraj extract` with the same cases: choose the gains α0, β0 of
+    /// eq. 41 by grid search on a validation split, minimising the mean position deviation
+    /// of the causal plan from the human trajectory (without it the defaults are kept).
+    #[arg(long)]
+    pub cases: Option<PathBuf>,
+    /// Gain grid as JSON (fields of cautraj_prior::GainGrid; with `--cases`).
+    #[arg(long, requires = "cases")]
+    pub grid: Option<PathBuf>,
 }
 
 pub fn run(a: &WeightsArgs) -> Result<()> {
@@ -59,7 +67,21 @@ pub fn run(a: &WeightsArgs) -> Result<()> {
     if cate.is_empty() {
         bail!("{}: no theta_<T>_raw columns", cate_path.display());
     }
-    let (prior, rmse) = train_prior(&table, &cate, &cfg)?;
+    let (mut prior, rmse) = train_prior(&table, &cate, &cfg)?;
+    if let Some(dir) = &a.cases {
+        let cases = cautraj_ingest::read_cases(dir)?;
+        let grid: GainGrid = crate::load_json(a.grid.as_deref(), "gain grid")?;
+        let s = tune_gains(&mut prior, &cases, &table, &EvalConfig::default(), &grid)?;
+        println!(
+            "gain search on {} validation cases: α0 = {}, β0 = {}, mean position deviation {:.3} m (baseline {})",
+            s.validation.len(),
+            s.alpha0,
+            s.beta0,
+            s.best_deviation,
+            s.baseline_deviation
+                .map_or("n/a".into(), |d| format!("{d:.3} m"))
+        );
+    }
     let json = serde_json::to_vec_pretty(&prior)?;
     cautraj_ingest::output::write_atomic(&a.out, |f| {
         std::io::Write::write_all(f, &json).map_err(|e| e.to_string())

@@ -32,6 +32,7 @@ fn extract_writes_tables_with_y() {
     for f in [
         "lane_changes.csv",
         "trajectories.parquet",
+        "cases.parquet",
         "rejections.json",
     ] {
         assert!(out.path().join(f).exists(), "{f}");
@@ -144,4 +145,94 @@ fn simulate_then_extract() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(out.join("lane_changes.parquet").exists());
+}
+
+/// `plan --cases` plans every lane change that `extract` wrote, reading them back from
+/// cases.parquet + trajectories.parquet, and refuses bad requests with a clear message.
+#[test]
+fn plan_every_extracted_case() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("sim.json");
+    std::fs::write(&cfg, r#"{"section_length": 800.0}"#).unwrap();
+    let data = dir.path().join("data");
+    let o = bin()
+        .args([
+            "simulate",
+            "--quiet",
+            "--minutes",
+            "6",
+            "--seed",
+            "2",
+            "--config",
+        ])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let ex = dir.path().join("ex");
+    let o = bin()
+        .args(["extract", "--quiet", "--highd"])
+        .arg(&data)
+        .arg("--out")
+        .arg(&ex)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let n = cautraj_ingest::read_table(&ex.join("lane_changes.parquet"))
+        .unwrap()
+        .nrows();
+    assert!(n >= 5, "{n} cases");
+
+    let plan = dir.path().join("plan");
+    let o = bin()
+        .args(["plan", "--quiet", "--cases"])
+        .arg(&ex)
+        .arg("--out")
+        .arg(&plan)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let eval: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(plan.join("evaluation.json")).unwrap()).unwrap();
+    assert_eq!(eval["n_cases"], n);
+    assert_eq!(eval["failures"]["invalid_case"], 0);
+    assert_eq!(eval["causal_run"], false);
+    let csv = std::fs::read_to_string(plan.join("cases.csv")).unwrap();
+    assert_eq!(csv.lines().count(), n + 1);
+    assert!(plan.join("deviation_boxplots.svg").exists());
+
+    // one case only
+    let one = dir.path().join("one");
+    let o = bin()
+        .args(["plan", "--quiet", "--case", "1", "--cases"])
+        .arg(&ex)
+        .arg("--out")
+        .arg(&one)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let eval: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(one.join("evaluation.json")).unwrap()).unwrap();
+    assert_eq!(eval["n_cases"], 1);
+
+    // errors: a case out of range, the causal planner without a prior
+    for (extra, msg) in [
+        (vec!["--case", "100000"], "--case 100000"),
+        (vec!["--planner", "causal"], "needs --prior"),
+    ] {
+        let o = bin()
+            .args(["plan", "--quiet", "--cases"])
+            .arg(&ex)
+            .args(&extra)
+            .arg("--out")
+            .arg(dir.path().join("bad"))
+            .output()
+            .unwrap();
+        assert!(!o.status.success());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(msg), "{err}");
+    }
+    assert!(!dir.path().join("bad").exists(), "no output on error");
 }
