@@ -164,6 +164,21 @@ fn id_map(baseline: &SimOutput) -> HashMap<u32, u32> {
     baseline.tracks.iter().map(|t| (t.index, t.id)).collect()
 }
 
+impl Plan {
+    /// First frame that can differ from the baseline: the earliest action.
+    fn first_changed_frame(&self) -> i64 {
+        self.actions
+            .iter()
+            .map(|a| a.frame)
+            .min()
+            .unwrap_or(self.horizon)
+            .clamp(self.window_start, self.horizon)
+    }
+}
+
+/// Re-runs `plan` from `w`, the world just before `from` (`plan.window_start`, or
+/// [`Plan::first_changed_frame`]: then the rows before it are copied from the baseline,
+/// which the re-run would repeat bit for bit).
 fn rerun(
     mut w: World,
     plan: &Plan,
@@ -172,6 +187,9 @@ fn rerun(
     every: u32,
 ) -> Result<SimOutput, SimError> {
     let mut rec = Recorder::new(plan.window_start, plan.horizon).every(every);
+    if w.frame + 1 > plan.window_start {
+        rec.prefill(baseline, w.frame);
+    }
     while w.frame < plan.horizon {
         w.step(&plan.actions)?;
         rec.record(&w);
@@ -199,7 +217,7 @@ pub fn intervene(
     delta: f64,
 ) -> Result<SimOutput, SimError> {
     let p = plan(baseline, case, treatment, delta)?;
-    let w = world_before(baseline, p.window_start)?;
+    let w = world_before(baseline, p.first_changed_frame())?;
     rerun(w, &p, baseline, &id_map(baseline), 1)
 }
 
@@ -234,7 +252,7 @@ pub fn intervene_batch_every(
         .collect();
     let mut frames: Vec<i64> = plans
         .iter()
-        .filter_map(|p| p.as_ref().ok().map(|p| p.window_start))
+        .filter_map(|p| p.as_ref().ok().map(Plan::first_changed_frame))
         .collect();
     frames.sort_unstable();
     frames.dedup();
@@ -262,9 +280,12 @@ pub fn intervene_batch_every(
         .into_par_iter()
         .map(|p| {
             let p = p?;
-            let w = snaps.get(&p.window_start).cloned().ok_or_else(|| {
-                SimError::NotApplicable(failure.clone().unwrap_or_else(|| "no snapshot".into()))
-            })?;
+            let w = snaps
+                .get(&p.first_changed_frame())
+                .cloned()
+                .ok_or_else(|| {
+                    SimError::NotApplicable(failure.clone().unwrap_or_else(|| "no snapshot".into()))
+                })?;
             rerun(w, &p, baseline, &ids, every)
         })
         .collect()
@@ -524,6 +545,43 @@ mod tests {
             .x_velocity
             .abs();
         assert!(lc_r > lc_b + 0.5, "speed offset visible: {lc_b} -> {lc_r}");
+    }
+
+    #[test]
+    fn a_rerun_from_the_intervention_with_copied_rows_equals_a_full_rerun() {
+        let b = base();
+        let (_, case) = case_of(&b);
+        for t in [
+            Treatment::LongSpeed(Role::Ft),
+            Treatment::LatSpeed(Role::Lc),
+        ] {
+            let p = plan(&b, &case, t, 0.7).unwrap();
+            assert!(p.first_changed_frame() > p.window_start + 50);
+            for every in [1, crate::recording::DECIMATION] {
+                let full = rerun(
+                    world_before(&b, p.window_start).unwrap(),
+                    &p,
+                    &b,
+                    &id_map(&b),
+                    every,
+                )
+                .unwrap();
+                let spliced = rerun(
+                    world_before(&b, p.first_changed_frame()).unwrap(),
+                    &p,
+                    &b,
+                    &id_map(&b),
+                    every,
+                )
+                .unwrap();
+                assert_eq!(full.tracks, spliced.tracks, "{t:?} every {every}");
+                assert_eq!(full.lane_changes, spliced.lane_changes);
+                assert_eq!(
+                    (full.first_frame, full.last_frame),
+                    (spliced.first_frame, spliced.last_frame)
+                );
+            }
+        }
     }
 
     #[test]

@@ -673,6 +673,49 @@ impl Recorder {
         }
     }
 
+    /// Copies the rows of `baseline` for the frames from `self.from` to `until` (those this
+    /// recorder keeps) as if they had been recorded here, neighbour ids turned back into
+    /// internal ones. An intervened re-run is bit-identical to its baseline before the
+    /// intervention, so it only has to simulate from there on.
+    pub fn prefill(&mut self, baseline: &SimOutput, until: i64) {
+        let internal: HashMap<u32, u32> = baseline
+            .tracks
+            .iter()
+            .map(|t| (t.id, t.index + 1))
+            .collect();
+        for t in &baseline.tracks {
+            let idx = t.index as usize;
+            let mut any = false;
+            for r in t.rows.iter().filter(|r| {
+                let f = r.frame as i64;
+                f >= self.from && f <= until && f >= 1 && f % self.every == 0
+            }) {
+                if self.meta.len() <= idx {
+                    self.meta.resize(idx + 1, None);
+                    self.rows.resize_with(idx + 1, Vec::new);
+                }
+                let mut row = *r;
+                for id in row.neighbour_ids_mut() {
+                    *id = if *id == 0 {
+                        0
+                    } else {
+                        internal.get(id).copied().unwrap_or(0)
+                    };
+                }
+                self.rows[idx].push(row);
+                any = true;
+            }
+            if any {
+                self.meta[idx] = Some(VehMeta {
+                    truck: t.class == VehicleClass::Truck,
+                    dir: t.driving_direction as usize - 1,
+                    len: t.length,
+                    wid: t.width,
+                });
+            }
+        }
+    }
+
     /// Records only the frames that are multiples of `every` (e.g. the 5 Hz frames that
     /// [`crate::to_recording`] keeps), skipping the neighbour search of all others.
     pub fn every(mut self, every: u32) -> Self {
