@@ -23,7 +23,8 @@ use crate::figures::{self, BoxGroup, Line};
 use crate::report::{Report, num};
 use crate::truth::{Deltas, recording_truth};
 use cautraj_prior::{
-    EvalConfig, GainGrid, PriorConfig, TargetMode, evaluate, train_prior, tune_gains, write_figures,
+    EvalConfig, GainGrid, PriorConfig, TargetMode, evaluate_with_progress, train_prior, tune_gains,
+    write_figures,
 };
 
 /// The paper's reported ATEs (Fig. 9 / section III.B.a) and CATE means (Fig. 10).
@@ -188,6 +189,22 @@ fn simulate_data(
         extraction: ex,
         truth: Some(truth),
     })
+}
+
+/// A spinner for a stage without countable steps (hidden when quiet).
+fn spinner(what: &str, msg: &str, quiet: bool) -> indicatif::ProgressBar {
+    if quiet {
+        return indicatif::ProgressBar::hidden();
+    }
+    let sp = indicatif::ProgressBar::new_spinner();
+    sp.set_style(
+        indicatif::ProgressStyle::with_template("{prefix:>12} {spinner} {msg} ({elapsed})")
+            .expect("valid template"),
+    );
+    sp.set_prefix(what.to_string());
+    sp.set_message(msg.to_string());
+    sp.enable_steady_tick(std::time::Duration::from_millis(120));
+    sp
 }
 
 fn pearson(a: &[f64], b: &[f64]) -> f64 {
@@ -382,13 +399,16 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
         seed: a.seed,
         ..PriorConfig::default()
     };
+    let sp = spinner("prior", "regressors: split + 5-fold RMSE table", a.quiet);
     let (mut prior, rmse) = train_prior(&table, &cate_raw, &pcfg)?;
+    sp.set_message("gain search (α0, β0) on the validation split");
     let eval_cfg = EvalConfig::default();
     let grid = GainGrid {
         seed: a.seed,
         ..GainGrid::default()
     };
     let search = tune_gains(&mut prior, &ex.lane_changes, &table, &eval_cfg, &grid)?;
+    sp.finish_and_clear();
     let json = serde_json::to_vec_pretty(&prior)?;
     cautraj_ingest::output::write_atomic(&a.out.join("prior.json"), |f| {
         std::io::Write::write_all(f, &json).map_err(|e| e.to_string())
@@ -403,10 +423,13 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
         .filter(|i| !validation.contains(i))
         .map(|i| ex.lane_changes[i].clone())
         .collect();
-    let eval = evaluate(&held, Some(&prior), &table, &eval_cfg)?;
+    let pb = progress(2 * held.len() as u64, "planning", a.quiet);
+    let eval = evaluate_with_progress(&held, Some(&prior), &table, &eval_cfg, &|| pb.inc(1))?;
     let mut lit_cfg = eval_cfg.clone();
     lit_cfg.causal.target = TargetMode::Literal;
-    let eval_literal = evaluate(&held, Some(&prior), &table, &lit_cfg)?;
+    let eval_literal =
+        evaluate_with_progress(&held, Some(&prior), &table, &lit_cfg, &|| pb.inc(1))?;
+    pb.finish_and_clear();
     let eval_dir = a.out.join("planning");
     let fig_paths = write_figures(&eval_dir, &eval)?;
     let write_text = |name: &str, text: &str| {
