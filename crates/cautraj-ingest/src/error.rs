@@ -29,6 +29,14 @@ pub enum IngestError {
     NoRecordings { dir: PathBuf },
     #[error("{}: {message}", file.display())]
     Write { file: PathBuf, message: String },
+    #[error("{}: no {dataset} files found (expected {expected})", dir.display())]
+    NoFiles {
+        dir: PathBuf,
+        dataset: &'static str,
+        expected: &'static str,
+    },
+    #[error("`{spec}`: {message}")]
+    BadSpec { spec: String, message: String },
 }
 
 impl IngestError {
@@ -86,6 +94,8 @@ impl From<IngestError> for SourceError {
                 file: dir.display().to_string(),
                 message: "no recording files found".into(),
             },
+            e @ IngestError::NoFiles { .. } => SourceError::Other(e.to_string()),
+            e @ IngestError::BadSpec { .. } => SourceError::Other(e.to_string()),
         }
     }
 }

@@ -10,13 +10,17 @@
 //! any causal or planning work, or panic on bad input: every malformed file yields an
 //! [`IngestError`] that names the file, row and column. polars stays confined to this crate.
 
+pub mod citysim;
 mod csvscan;
 pub mod error;
 pub mod extract;
 pub mod features;
 pub mod highd;
 pub mod output;
+pub mod roadframe;
+pub mod smooth;
 
+pub use citysim::{CitysimOptions, CitysimSource, discover_citysim, read_citysim};
 pub use error::IngestError;
 pub use extract::{
     Aggregate, AlongsidePolicy, ExtractConfig, Extraction, RejectedCase, Rejection,

@@ -6,7 +6,10 @@
 //! `frameNum` counts from 1 with `t = frameNum / 30` (like the highD side of this crate);
 //! pixel scale 17.912853 px/m (ExpresswayA); latitude/longitude `NaN` (as for the
 //! non-US sites); `heading` = course + 90° mod 360 (image up taken as north); `laneId` is the
-//! highD laneId of the box centre at the nearest 25 Hz row.
+//! highD laneId of the box centre at the nearest 25 Hz row (any integer labels lane
+//! polygons in CitySim; −1 would mean "no polygon"). [`CitysimLayout`] can rotate and shift
+//! the whole scene in the image, so that readers are tested on roads that are not aligned
+//! with the image x axis.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -26,8 +29,32 @@ pub const M_PER_FT: f64 = 0.3048;
 /// Metres per second per mile per hour.
 pub const MPS_PER_MPH: f64 = 0.44704;
 
+/// Placement of the simulated (highD-frame) scene in the CitySim image: a rotation by
+/// `rotation_deg` (image coordinates, y down, so positive turns x towards y) about the
+/// image origin, then a shift by `offset_m` (metres).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CitysimLayout {
+    pub rotation_deg: f64,
+    pub offset_m: (f64, f64),
+}
+
+impl CitysimLayout {
+    fn place(&self, p: (f64, f64)) -> (f64, f64) {
+        let (s, c) = self.rotation_deg.to_radians().sin_cos();
+        (
+            c * p.0 - s * p.1 + self.offset_m.0,
+            s * p.0 + c * p.1 + self.offset_m.1,
+        )
+    }
+}
+
 /// The CitySim CSV of a simulated recording, rows ordered by frame then car id.
 pub fn to_citysim_csv(sim: &SimOutput) -> String {
+    to_citysim_csv_with(sim, &CitysimLayout::default())
+}
+
+/// Like [`to_citysim_csv`], with the scene placed in the image by `layout`.
+pub fn to_citysim_csv_with(sim: &SimOutput, layout: &CitysimLayout) -> String {
     let fr = sim.frame_rate as f64;
     let fps = CITYSIM_FPS as f64;
     // (frame, id, line)
@@ -53,7 +80,8 @@ pub fn to_citysim_csv(sim: &SimOutput) -> String {
             let vx = lerp(a.x_velocity, b.x_velocity);
             let vy = lerp(a.y_velocity, b.y_velocity);
             let lane = if w < 0.5 { a.lane_id } else { b.lane_id };
-            let course = vy.atan2(vx);
+            let course = vy.atan2(vx) + layout.rotation_deg.to_radians();
+            let (xc, yc) = layout.place((xc, yc));
             let (c, s) = (course.cos(), course.sin());
             let (hl, hw) = (0.5 * t.length, 0.5 * t.width);
             let head = (xc + hl * c, yc + hl * s);
@@ -80,7 +108,12 @@ pub fn to_citysim_csv(sim: &SimOutput) -> String {
                 line.push_str(",NaN");
             }
             let speed = (vx * vx + vy * vy).sqrt() / MPS_PER_MPH;
-            let course_deg = course.to_degrees();
+            let mut course_deg = course.to_degrees();
+            if course_deg > 180.0 {
+                course_deg -= 360.0;
+            } else if course_deg <= -180.0 {
+                course_deg += 360.0;
+            }
             let heading = (course_deg + 90.0).rem_euclid(360.0);
             let _ = write!(line, ",{speed:.4},{heading:.4},{course_deg:.4},{lane}");
             rows.push((j, t.id, line));
@@ -99,6 +132,16 @@ pub fn to_citysim_csv(sim: &SimOutput) -> String {
 
 /// Writes `<name>.csv` (CitySim format) into `dir` through a temporary file.
 pub fn write_citysim(dir: &Path, name: &str, sim: &SimOutput) -> Result<PathBuf, SimError> {
+    write_citysim_with(dir, name, sim, &CitysimLayout::default())
+}
+
+/// Like [`write_citysim`], with the scene placed in the image by `layout`.
+pub fn write_citysim_with(
+    dir: &Path,
+    name: &str,
+    sim: &SimOutput,
+    layout: &CitysimLayout,
+) -> Result<PathBuf, SimError> {
     let io = |p: &Path, e: std::io::Error| SimError::Io {
         path: p.display().to_string(),
         source: e,
@@ -106,7 +149,7 @@ pub fn write_citysim(dir: &Path, name: &str, sim: &SimOutput) -> Result<PathBuf,
     std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
     let path = dir.join(format!("{name}.csv"));
     let tmp = dir.join(format!(".{name}.csv.tmp"));
-    std::fs::write(&tmp, to_citysim_csv(sim)).map_err(|e| io(&tmp, e))?;
+    std::fs::write(&tmp, to_citysim_csv_with(sim, layout)).map_err(|e| io(&tmp, e))?;
     std::fs::rename(&tmp, &path).map_err(|e| io(&path, e))?;
     Ok(path)
 }

@@ -30,7 +30,9 @@ pub mod recording;
 mod world;
 
 pub use calibration::{CalibrationRow, calibration_table, format_calibration_table};
-pub use citysim::{to_citysim_csv, write_citysim};
+pub use citysim::{
+    CitysimLayout, to_citysim_csv, to_citysim_csv_with, write_citysim, write_citysim_with,
+};
 pub use config::{ClassConfig, Dist, SimConfig};
 pub use highd::{
     HighdFiles, SimulationRecord, resimulate, simulated_recordings, to_highd_files, write_highd,
