@@ -16,6 +16,7 @@ pub mod error;
 pub mod extract;
 pub mod features;
 pub mod highd;
+pub mod ngsim;
 pub mod output;
 pub mod roadframe;
 pub mod smooth;
@@ -28,4 +29,5 @@ pub use extract::{
 };
 pub use features::feature_table;
 pub use highd::{HighdFiles, HighdSource, discover, read_recording};
+pub use ngsim::{NgsimOptions, NgsimSource, read_ngsim};
 pub use output::{read_table, write_outputs, write_table_csv, write_table_parquet};

@@ -25,6 +25,7 @@ mod driver;
 mod geometry;
 pub mod highd;
 pub mod intervene;
+pub mod ngsim;
 pub mod output;
 pub mod recording;
 mod world;
@@ -41,6 +42,7 @@ pub use intervene::{
     InterventionRequest, Treatment, TrueEffect, intervene, intervene_batch, true_effects,
     true_effects_measured,
 };
+pub use ngsim::{append_ngsim_csv, to_ngsim_csv, to_ngsim_txt};
 pub use output::{LaneChangeLogEntry, SimOutput, SimTrack, TrackRow};
 pub use recording::{SimSource, to_recording};
 

@@ -1,0 +1,520 @@
+//! The NGSIM reader (formats.md section 1.4): the 25-column combined DOT CSV (header row,
+//! comma separated) and the original 18-column per-period text files (whitespace
+//! separated, no header) → [`Recording`]s in the road frame at 5 Hz.
+//!
+//! - **Road frame.** `Local_X` / `Local_Y` are the front centre, in feet, from the left edge
+//!   and the entry edge of the section in the direction of travel, so `d = −0.3048 Local_X`
+//!   (left positive) and `s = 0.3048 Local_Y − length/2` (box centre). Every NGSIM freeway
+//!   site is one carriageway; it is reported as `Direction::Lower`.
+//! - **Lanes.** `Lane_ID` (1 = leftmost); the driving lanes are [`NgsimOptions::driving_lanes`]
+//!   (default 1–6: US-101's ramps 7 and 8 and I-80's on-ramp 7 are not lanes), their
+//!   boundaries estimated from the labels ([`lane_bounds`]).
+//! - **Speeds and accelerations**: `v_Vel` / `v_Acc` have no lateral component and are
+//!   noisy; both components come from Savitzky–Golay first and second derivatives of `s`
+//!   and `d` at 10 Hz (default window 11 frames = 1.1 s, degree 2), then every 2nd frame
+//!   (`Global_Time` on the 200 ms grid) is kept.
+//! - **Known data issues.** `Vehicle_ID` is unique only within one location and period
+//!   ("repeats are not associated"): rows are grouped by (`Location`, `Vehicle_ID`) and a
+//!   group is split where `Global_Time` jumps by more than 1 s; later pieces get fresh ids
+//!   above the largest `Vehicle_ID`. `Time_Headway` = 9999.99, `Space_Headway`, `Preceding`,
+//!   `Following` and the arterial-only columns (empty on freeways) are not used: neighbour
+//!   ids are derived from lane and order along the lane ([`derive_neighbours`]), like for
+//!   CitySim. Exact duplicate rows are dropped; two different rows for one vehicle and time
+//!   are an error.
+//! - **Recordings.** One per location of a CSV (sorted by name), one per text file; ids 1,
+//!   2, … in that order over the files of a source. `t = (Global_Time − t₀) / 1000` with
+//!   `t₀` the location's first `Global_Time` rounded down to 200 ms.
+//! - Rows are 1-based data rows; for the header-less text files that is the line number.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use cautraj_core::{Direction, Recording, SourceError, Track, TrajectorySource, VehicleClass};
+
+use crate::csvscan::{f64s, float, i64s, int, read_header, scan, string, strs};
+use crate::error::IngestError;
+use crate::roadframe::{
+    RawSample, Resample, carriageways_from_tracks, derive_neighbours, resample,
+};
+use crate::smooth::SavitzkyGolay;
+
+/// Metres per foot.
+pub const M_PER_FT: f64 = 0.3048;
+
+/// Reader options with documented defaults.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NgsimOptions {
+    /// Lane_IDs that are driving lanes. Default 1..=6.
+    pub driving_lanes: Vec<i32>,
+    /// Savitzky–Golay half window in 10 Hz frames. Default 5 (1.1 s).
+    pub sg_half_window: usize,
+    /// Savitzky–Golay degree. Default 2.
+    pub sg_degree: usize,
+}
+
+impl Default for NgsimOptions {
+    fn default() -> Self {
+        Self {
+            driving_lanes: (1..=6).collect(),
+            sg_half_window: 5,
+            sg_degree: 2,
+        }
+    }
+}
+
+/// An NGSIM file (combined CSV or text file) or a folder of them as a
+/// [`TrajectorySource`].
+#[derive(Debug, Clone)]
+pub struct NgsimSource {
+    pub path: PathBuf,
+    pub options: NgsimOptions,
+}
+
+impl NgsimSource {
+    pub fn new(path: impl Into<PathBuf>) -> Self {
+        Self {
+            path: path.into(),
+            options: NgsimOptions::default(),
+        }
+    }
+    /// The files read: `path` itself, or the `.csv` / `.txt` files of the folder by name.
+    pub fn files(&self) -> Result<Vec<PathBuf>, IngestError> {
+        if !self.path.is_dir() {
+            if !self.path.exists() {
+                return Err(IngestError::file(&self.path, "file not found"));
+            }
+            return Ok(vec![self.path.clone()]);
+        }
+        let entries = std::fs::read_dir(&self.path).map_err(|source| IngestError::Io {
+            file: self.path.clone(),
+            source,
+        })?;
+        let mut files: Vec<PathBuf> = entries
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| {
+                let hidden = p
+                    .file_name()
+                    .and_then(|n| n.to_str())
+                    .is_some_and(|n| n.starts_with('.'));
+                !hidden
+                    && p.extension().is_some_and(|x| {
+                        x.eq_ignore_ascii_case("csv") || x.eq_ignore_ascii_case("txt")
+                    })
+            })
+            .collect();
+        files.sort();
+        if files.is_empty() {
+            return Err(IngestError::NoFiles {
+                dir: self.path.clone(),
+                dataset: "NGSIM",
+                expected: "the combined CSV or trajectories-*.txt files",
+            });
+        }
+        Ok(files)
+    }
+    /// Reads every file; recording ids 1, 2, … over all files.
+    pub fn read_all(&self) -> Result<Vec<Recording>, IngestError> {
+        let mut out = Vec::new();
+        for f in self.files()? {
+            let first = out.len() as u32 + 1;
+            out.extend(read_ngsim(&f, first, &self.options)?);
+        }
+        Ok(out)
+    }
+}
+
+impl TrajectorySource for NgsimSource {
+    fn recordings(&self) -> Result<Vec<Recording>, SourceError> {
+        self.read_all().map_err(SourceError::from)
+    }
+}
+
+/// The columns the reader needs, whatever the file layout.
+struct Columns {
+    vehicle: Vec<i64>,
+    time: Vec<i64>,
+    x: Vec<f64>,
+    y: Vec<f64>,
+    length: Vec<f64>,
+    width: Vec<f64>,
+    class: Vec<i64>,
+    lane: Vec<i64>,
+    location: Vec<String>,
+    /// Column names for error messages: (vehicle, time, x, y, length, width, class, lane).
+    names: [&'static str; 8],
+}
+
+fn is_text_file(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|x| x.eq_ignore_ascii_case("txt"))
+}
+
+/// 18-column layout of the text files.
+const TXT_COLUMNS: [&str; 18] = [
+    "Vehicle_ID",
+    "Frame_ID",
+    "Total_Frames",
+    "Global_Time",
+    "Local_X",
+    "Local_Y",
+    "Global_X",
+    "Global_Y",
+    "v_Length",
+    "v_Width",
+    "v_Class",
+    "v_Vel",
+    "v_Acc",
+    "Lane_ID",
+    "Preceding",
+    "Following",
+    "Space_Hdwy",
+    "Time_Hdwy",
+];
+
+fn read_txt(path: &Path) -> Result<Columns, IngestError> {
+    let bytes = std::fs::read(path).map_err(|source| IngestError::Io {
+        file: path.to_path_buf(),
+        source,
+    })?;
+    let text = std::str::from_utf8(&bytes).map_err(|e| {
+        let line = bytes[..e.valid_up_to()]
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count()
+            + 1;
+        IngestError::cell(path, line, "-", "not valid UTF-8")
+    })?;
+    let location = path
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("ngsim")
+        .to_string();
+    let mut c = Columns {
+        vehicle: Vec::new(),
+        time: Vec::new(),
+        x: Vec::new(),
+        y: Vec::new(),
+        length: Vec::new(),
+        width: Vec::new(),
+        class: Vec::new(),
+        lane: Vec::new(),
+        location: Vec::new(),
+        names: [
+            "Vehicle_ID",
+            "Global_Time",
+            "Local_X",
+            "Local_Y",
+            "v_Length",
+            "v_Width",
+            "v_Class",
+            "Lane_ID",
+        ],
+    };
+    for (i, line) in text.lines().enumerate() {
+        let row = i + 1;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = line.split_ascii_whitespace().collect();
+        if f.len() != TXT_COLUMNS.len() {
+            let column = TXT_COLUMNS.get(f.len()).copied().unwrap_or("-");
+            return Err(IngestError::cell(
+                path,
+                row,
+                column,
+                format!("expected {} fields, found {}", TXT_COLUMNS.len(), f.len()),
+            ));
+        }
+        let int = |k: usize| -> Result<i64, IngestError> {
+            // integers are sometimes written with a decimal point
+            f[k].parse::<i64>()
+                .ok()
+                .or_else(|| {
+                    f[k].parse::<f64>()
+                        .ok()
+                        .filter(|v| v.fract() == 0.0 && v.abs() < 9.0e15)
+                        .map(|v| v as i64)
+                })
+                .ok_or_else(|| {
+                    IngestError::cell(
+                        path,
+                        row,
+                        TXT_COLUMNS[k],
+                        format!("`{}` is not an integer", trunc(f[k])),
+                    )
+                })
+        };
+        let float = |k: usize| -> Result<f64, IngestError> {
+            f[k].parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| {
+                    IngestError::cell(
+                        path,
+                        row,
+                        TXT_COLUMNS[k],
+                        format!("`{}` is not a finite number", trunc(f[k])),
+                    )
+                })
+        };
+        c.vehicle.push(int(0)?);
+        c.time.push(int(3)?);
+        c.x.push(float(4)?);
+        c.y.push(float(5)?);
+        c.length.push(float(8)?);
+        c.width.push(float(9)?);
+        c.class.push(int(10)?);
+        c.lane.push(int(13)?);
+    }
+    if c.vehicle.is_empty() {
+        return Err(IngestError::file(path, "no data rows"));
+    }
+    c.location = vec![location; c.vehicle.len()];
+    Ok(c)
+}
+
+fn trunc(s: &str) -> String {
+    s.chars().take(40).collect()
+}
+
+fn read_csv(path: &Path) -> Result<Columns, IngestError> {
+    let header = read_header(path)?;
+    let has = |n: &str| header.iter().any(|h| h == n);
+    let length = if has("v_Length") {
+        "v_Length"
+    } else {
+        "v_length"
+    };
+    let width = if has("v_width") && !has("v_Width") {
+        "v_width"
+    } else {
+        "v_Width"
+    };
+    let df = scan(
+        path,
+        &[
+            int("Vehicle_ID"),
+            int("Global_Time"),
+            float("Local_X"),
+            float("Local_Y"),
+            float(length),
+            float(width),
+            int("v_Class"),
+            int("Lane_ID"),
+            string("Location"),
+        ],
+    )?;
+    Ok(Columns {
+        vehicle: i64s(&df, "Vehicle_ID"),
+        time: i64s(&df, "Global_Time"),
+        x: f64s(&df, "Local_X"),
+        y: f64s(&df, "Local_Y"),
+        length: f64s(&df, length),
+        width: f64s(&df, width),
+        class: i64s(&df, "v_Class"),
+        lane: i64s(&df, "Lane_ID"),
+        location: strs(&df, "Location"),
+        names: [
+            "Vehicle_ID",
+            "Global_Time",
+            "Local_X",
+            "Local_Y",
+            length,
+            width,
+            "v_Class",
+            "Lane_ID",
+        ],
+    })
+}
+
+/// Reads one NGSIM file (`.txt`: 18-column text file; otherwise the combined CSV) into
+/// one recording per location, with ids `first_id`, `first_id + 1`, ….
+pub fn read_ngsim(
+    path: &Path,
+    first_id: u32,
+    opt: &NgsimOptions,
+) -> Result<Vec<Recording>, IngestError> {
+    let c = if is_text_file(path) {
+        read_txt(path)?
+    } else {
+        read_csv(path)?
+    };
+    let n = c.vehicle.len();
+    let names = c.names;
+    for r in 0..n {
+        let row = r + 1;
+        if c.vehicle[r] <= 0 || c.vehicle[r] > (u32::MAX / 4) as i64 {
+            return Err(IngestError::cell(
+                path,
+                row,
+                names[0],
+                format!("`{}` is not a valid id", c.vehicle[r]),
+            ));
+        }
+        if c.time[r] < 0 || c.time[r] % 100 != 0 || c.time[r] > 1 << 52 {
+            return Err(IngestError::cell(
+                path,
+                row,
+                names[1],
+                "not a time on the 100 ms grid",
+            ));
+        }
+        if !(c.length[r] > 0.0) {
+            return Err(IngestError::cell(
+                path,
+                row,
+                names[4],
+                "vehicle length must be positive",
+            ));
+        }
+        if !(c.width[r] > 0.0) {
+            return Err(IngestError::cell(
+                path,
+                row,
+                names[5],
+                "vehicle width must be positive",
+            ));
+        }
+        if i32::try_from(c.lane[r]).is_err() {
+            return Err(IngestError::cell(
+                path,
+                row,
+                names[7],
+                "lane id out of range",
+            ));
+        }
+    }
+    // locations in name order
+    let mut locs: Vec<&str> = c.location.iter().map(String::as_str).collect();
+    locs.sort_unstable();
+    locs.dedup();
+    let loc_index: HashMap<&str, usize> = locs.iter().enumerate().map(|(k, l)| (*l, k)).collect();
+    let loc_of: Vec<usize> = c.location.iter().map(|l| loc_index[l.as_str()]).collect();
+    let mut order: Vec<u32> = (0..n as u32).collect();
+    order.sort_by_key(|&r| {
+        let r = r as usize;
+        (loc_of[r], c.vehicle[r], c.time[r])
+    });
+    let rs = Resample {
+        native_hz: 10.0,
+        step: 2,
+        filter: SavitzkyGolay {
+            half_window: opt.sg_half_window,
+            degree: opt.sg_degree,
+        },
+        max_gap: 10,
+    };
+    let mut out = Vec::with_capacity(locs.len());
+    let mut start = 0;
+    for (li, _) in locs.iter().enumerate() {
+        let mut end = start;
+        while end < n && loc_of[order[end] as usize] == li {
+            end += 1;
+        }
+        let rows = &order[start..end];
+        let t0 = rows
+            .iter()
+            .map(|&r| c.time[r as usize])
+            .min()
+            .unwrap_or(0)
+            .div_euclid(200)
+            * 200;
+        let max_id = rows
+            .iter()
+            .map(|&r| c.vehicle[r as usize])
+            .max()
+            .unwrap_or(0) as u32;
+        let mut next = max_id;
+        let mut tracks: Vec<Track> = Vec::new();
+        let mut g = 0;
+        while g < rows.len() {
+            let vid = c.vehicle[rows[g] as usize];
+            let mut h = g + 1;
+            while h < rows.len() && c.vehicle[rows[h] as usize] == vid {
+                h += 1;
+            }
+            let mut raw: Vec<RawSample> = Vec::with_capacity(h - g);
+            let mut lens = Vec::with_capacity(h - g);
+            let mut wids = Vec::with_capacity(h - g);
+            let mut class = VehicleClass::Other;
+            let mut prev: Option<usize> = None;
+            for &r in &rows[g..h] {
+                let r = r as usize;
+                if let Some(p) = prev
+                    && c.time[p] == c.time[r]
+                {
+                    if c.x[p] == c.x[r] && c.y[p] == c.y[r] && c.lane[p] == c.lane[r] {
+                        continue; // exact duplicate
+                    }
+                    return Err(IngestError::cell(
+                        path,
+                        p.max(r) + 1,
+                        names[1],
+                        format!(
+                            "two different rows for Vehicle_ID {vid} at Global_Time {} (rows {} and {})",
+                            c.time[r],
+                            p.min(r) + 1,
+                            p.max(r) + 1
+                        ),
+                    ));
+                }
+                prev = Some(r);
+                let len = c.length[r] * M_PER_FT;
+                lens.push(len);
+                wids.push(c.width[r] * M_PER_FT);
+                class = match c.class[r] {
+                    1 => VehicleClass::Motorcycle,
+                    2 => VehicleClass::Car,
+                    3 => VehicleClass::Truck,
+                    _ => VehicleClass::Other,
+                };
+                raw.push(RawSample {
+                    frame: (c.time[r] - t0) / 100,
+                    s: c.y[r] * M_PER_FT - 0.5 * len,
+                    d: -c.x[r] * M_PER_FT,
+                    lane: c.lane[r] as i32,
+                });
+            }
+            let med = |v: &mut Vec<f64>| {
+                v.sort_by(f64::total_cmp);
+                v[v.len() / 2]
+            };
+            let (length, width) = (med(&mut lens), med(&mut wids));
+            for (j, states) in resample(&raw, &rs, length, width).into_iter().enumerate() {
+                let id = if j == 0 {
+                    vid as u32
+                } else {
+                    next += 1;
+                    next
+                };
+                tracks.push(Track {
+                    id,
+                    class,
+                    direction: Direction::Lower,
+                    length,
+                    width,
+                    states,
+                    neighbours: None,
+                });
+            }
+            g = h;
+        }
+        tracks.sort_by_key(|t| t.id);
+        let driving = |_: Direction, l: i32| opt.driving_lanes.contains(&l);
+        let carriageways = carriageways_from_tracks(&tracks, &driving, 3.7);
+        let mut rec = Recording {
+            id: first_id + li as u32,
+            source: "ngsim".into(),
+            frame_rate: 10.0,
+            speed_limit: None,
+            carriageways,
+            tracks,
+            rows_read: end - start,
+        };
+        derive_neighbours(&mut rec);
+        out.push(rec);
+        start = end;
+    }
+    Ok(out)
+}
