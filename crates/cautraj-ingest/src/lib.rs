@@ -13,6 +13,7 @@
 pub mod citysim;
 mod csvscan;
 pub mod error;
+pub mod exid;
 pub mod extract;
 pub mod features;
 pub mod highd;
@@ -23,6 +24,7 @@ pub mod smooth;
 
 pub use citysim::{CitysimOptions, CitysimSource, discover_citysim, read_citysim};
 pub use error::IngestError;
+pub use exid::{ExidFiles, ExidSource, discover_exid, read_exid};
 pub use extract::{
     Aggregate, AlongsidePolicy, ExtractConfig, Extraction, RejectedCase, Rejection,
     extract_recording,

@@ -22,6 +22,7 @@ pub mod calibration;
 pub mod citysim;
 pub mod config;
 mod driver;
+pub mod exid;
 mod geometry;
 pub mod highd;
 pub mod intervene;
@@ -35,6 +36,7 @@ pub use citysim::{
     CitysimLayout, to_citysim_csv, to_citysim_csv_with, write_citysim, write_citysim_with,
 };
 pub use config::{ClassConfig, Dist, SimConfig};
+pub use exid::{ExidFiles, ExidLayout, to_exid_files, write_exid};
 pub use highd::{
     HighdFiles, SimulationRecord, resimulate, simulated_recordings, to_highd_files, write_highd,
 };
