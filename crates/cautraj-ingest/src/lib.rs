@@ -1,6 +1,7 @@
 //! # cautraj-ingest
 //!
-//! Stage 1 of the pipeline: reads real dataset files (highD so far) with polars, normalises
+//! Stage 1 of the pipeline: reads real dataset files (highD, CitySim, NGSIM, exiD; see
+//! [`Dataset`]) with polars, normalises
 //! them to the road frame of DESIGN.md section 3 at 5 Hz, finds every lane change, splits it
 //! into the paper's three stages, picks FO / FT / BT, and builds the feature table of the
 //! paper's Tables 1 and 2 (plus `y` through any [`cautraj_core::InteractionRisk`]).
@@ -12,6 +13,7 @@
 
 pub mod citysim;
 mod csvscan;
+pub mod dataset;
 pub mod error;
 pub mod exid;
 pub mod extract;
@@ -23,6 +25,7 @@ pub mod roadframe;
 pub mod smooth;
 
 pub use citysim::{CitysimOptions, CitysimSource, discover_citysim, read_citysim};
+pub use dataset::{Dataset, DatasetUnit};
 pub use error::IngestError;
 pub use exid::{ExidFiles, ExidSource, discover_exid, read_exid};
 pub use extract::{

@@ -21,8 +21,9 @@
 //!   ids are derived from lane and order along the lane ([`derive_neighbours`]), like for
 //!   CitySim. Exact duplicate rows are dropped; two different rows for one vehicle and time
 //!   are an error.
-//! - **Recordings.** One per location of a CSV (sorted by name), one per text file; ids 1,
-//!   2, … in that order over the files of a source. `t = (Global_Time − t₀) / 1000` with
+//! - **Recordings.** One per location of a CSV (sorted by name), one per text file; the
+//!   `k`-th file of a source (0-based) gives ids `1000 k + 1`, `1000 k + 2`, ….
+//!   `t = (Global_Time − t₀) / 1000` with
 //!   `t₀` the location's first `Global_Time` rounded down to 200 ms.
 //! - Rows are 1-based data rows; for the header-less text files that is the line number.
 
@@ -113,12 +114,12 @@ impl NgsimSource {
         }
         Ok(files)
     }
-    /// Reads every file; recording ids 1, 2, … over all files.
+    /// Reads every file; the `k`-th file (0-based) gives recordings `1000 k + 1`, … (one per
+    /// location).
     pub fn read_all(&self) -> Result<Vec<Recording>, IngestError> {
         let mut out = Vec::new();
-        for f in self.files()? {
-            let first = out.len() as u32 + 1;
-            out.extend(read_ngsim(&f, first, &self.options)?);
+        for (k, f) in self.files()?.iter().enumerate() {
+            out.extend(read_ngsim(f, 1000 * k as u32 + 1, &self.options)?);
         }
         Ok(out)
     }

@@ -1,0 +1,188 @@
+//! One entry point for every supported dataset: a [`Dataset`] names a reader and its input
+//! (`highd:DIR`, `citysim:DIR`, `ngsim:FILE`, `exid:DIR`), splits into [`DatasetUnit`]s (one
+//! file or file group each, for progress bars and parallel reading) and reads them into
+//! road-frame [`Recording`]s at 5 Hz.
+
+use std::path::{Path, PathBuf};
+
+use cautraj_core::{Recording, SourceError, TrajectorySource};
+use rayon::prelude::*;
+
+use crate::citysim::{CitysimOptions, discover_citysim, read_citysim};
+use crate::error::IngestError;
+use crate::exid::{ExidFiles, discover_exid, read_exid};
+use crate::highd::{HighdFiles, HighdSource, read_recording};
+use crate::ngsim::{NgsimOptions, NgsimSource, read_ngsim};
+
+/// A dataset and where it lives.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Dataset {
+    /// A highD folder (`XX_recordingMeta.csv`, `XX_tracksMeta.csv`, `XX_tracks.csv`).
+    Highd(PathBuf),
+    /// A folder of CitySim CSV files (or its `Trajectories/` subfolder).
+    Citysim(PathBuf),
+    /// An NGSIM file (combined CSV or 18-column `.txt`), or a folder of them.
+    Ngsim(PathBuf),
+    /// An exiD folder (or its `data/` subfolder).
+    Exid(PathBuf),
+}
+
+impl Dataset {
+    /// Parses `highd:DIR`, `citysim:DIR`, `ngsim:FILE` or `exid:DIR` (names case-insensitive).
+    pub fn parse(spec: &str) -> Result<Self, IngestError> {
+        let bad = |message: &str| IngestError::BadSpec {
+            spec: spec.to_string(),
+            message: message.to_string(),
+        };
+        let (kind, path) = spec
+            .split_once(':')
+            .ok_or_else(|| bad("expected highd:DIR, citysim:DIR, ngsim:FILE or exid:DIR"))?;
+        if path.is_empty() {
+            return Err(bad("empty path"));
+        }
+        let p = PathBuf::from(path);
+        match kind.to_ascii_lowercase().as_str() {
+            "highd" => Ok(Dataset::Highd(p)),
+            "citysim" => Ok(Dataset::Citysim(p)),
+            "ngsim" => Ok(Dataset::Ngsim(p)),
+            "exid" => Ok(Dataset::Exid(p)),
+            _ => Err(bad("unknown dataset (highd, citysim, ngsim, exid)")),
+        }
+    }
+    /// The `source` name its recordings carry (`highd`, `citysim`, `ngsim`, `exid`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Dataset::Highd(_) => "highd",
+            Dataset::Citysim(_) => "citysim",
+            Dataset::Ngsim(_) => "ngsim",
+            Dataset::Exid(_) => "exid",
+        }
+    }
+    pub fn path(&self) -> &Path {
+        match self {
+            Dataset::Highd(p) | Dataset::Citysim(p) | Dataset::Ngsim(p) | Dataset::Exid(p) => p,
+        }
+    }
+    /// The units to read, in order; `recordings` restricts highD and exiD to those ids.
+    pub fn units(&self, recordings: Option<&[u32]>) -> Result<Vec<DatasetUnit>, IngestError> {
+        let keep = |id: u32| recordings.is_none_or(|r| r.contains(&id));
+        Ok(match self {
+            Dataset::Highd(dir) => HighdSource {
+                dir: dir.clone(),
+                recordings: recordings.map(<[u32]>::to_vec),
+            }
+            .files()?
+            .into_iter()
+            .map(DatasetUnit::Highd)
+            .collect(),
+            Dataset::Citysim(dir) => discover_citysim(dir)?
+                .into_iter()
+                .enumerate()
+                .map(|(k, p)| DatasetUnit::Citysim(k as u32 + 1, p))
+                .filter(|u| matches!(u, DatasetUnit::Citysim(id, _) if keep(*id)))
+                .collect(),
+            Dataset::Ngsim(p) => NgsimSource::new(p)
+                .files()?
+                .into_iter()
+                .enumerate()
+                .map(|(k, p)| DatasetUnit::Ngsim(1000 * k as u32 + 1, p))
+                .collect(),
+            Dataset::Exid(dir) => discover_exid(dir)?
+                .into_iter()
+                .filter(|f| keep(f.id))
+                .map(DatasetUnit::Exid)
+                .collect(),
+        })
+    }
+    /// Reads every unit (in parallel), recordings in unit order.
+    pub fn read_all(&self) -> Result<Vec<Recording>, IngestError> {
+        let units = self.units(None)?;
+        let parts: Vec<Vec<Recording>> = units
+            .par_iter()
+            .map(DatasetUnit::read)
+            .collect::<Result<_, _>>()?;
+        Ok(parts.into_iter().flatten().collect())
+    }
+}
+
+impl std::str::FromStr for Dataset {
+    type Err = IngestError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Dataset::parse(s)
+    }
+}
+
+impl std::fmt::Display for Dataset {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}:{}", self.name(), self.path().display())
+    }
+}
+
+impl TrajectorySource for Dataset {
+    fn recordings(&self) -> Result<Vec<Recording>, SourceError> {
+        self.read_all().map_err(SourceError::from)
+    }
+}
+
+/// One readable piece of a dataset.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum DatasetUnit {
+    Highd(HighdFiles),
+    /// Recording id and CSV file.
+    Citysim(u32, PathBuf),
+    /// Id of the file's first recording (`1000 k + 1` for the `k`-th file, 0-based; one
+    /// recording per location follows) and the file.
+    Ngsim(u32, PathBuf),
+    Exid(ExidFiles),
+}
+
+impl DatasetUnit {
+    /// A short label (the main file's name).
+    pub fn label(&self) -> String {
+        let p: &Path = match self {
+            DatasetUnit::Highd(f) => &f.tracks,
+            DatasetUnit::Citysim(_, p) | DatasetUnit::Ngsim(_, p) => p,
+            DatasetUnit::Exid(f) => &f.tracks,
+        };
+        p.file_name().map_or_else(
+            || p.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        )
+    }
+    /// Reads the unit with the default reader options.
+    pub fn read(&self) -> Result<Vec<Recording>, IngestError> {
+        match self {
+            DatasetUnit::Highd(f) => Ok(vec![read_recording(f)?]),
+            DatasetUnit::Citysim(id, p) => {
+                Ok(vec![read_citysim(p, *id, &CitysimOptions::default())?])
+            }
+            DatasetUnit::Ngsim(id, p) => read_ngsim(p, *id, &NgsimOptions::default()),
+            DatasetUnit::Exid(f) => Ok(vec![read_exid(f)?]),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn specs_parse() {
+        assert_eq!(
+            Dataset::parse("citysim:/data/cs").unwrap(),
+            Dataset::Citysim("/data/cs".into())
+        );
+        assert_eq!(
+            "NGSIM:a.csv".parse::<Dataset>().unwrap(),
+            Dataset::Ngsim("a.csv".into())
+        );
+        assert_eq!(Dataset::parse("exid:x").unwrap().to_string(), "exid:x");
+        assert_eq!(Dataset::parse("highd:x").unwrap().name(), "highd");
+        for bad in ["sim", "foo:bar", "highd:"] {
+            assert!(matches!(
+                Dataset::parse(bad),
+                Err(IngestError::BadSpec { .. })
+            ));
+        }
+    }
+}
