@@ -1,9 +1,13 @@
-//! `cautraj extract`: dataset folder → lane changes, feature table, rejection table.
+//! `cautraj extract`: dataset folders / files (highD, CitySim, NGSIM, exiD; several may be
+//! pooled in one run) → lane changes, feature table (with a `source` column), rejection
+//! table.
 
 use std::path::PathBuf;
 
-use anyhow::{Result, bail};
-use cautraj_ingest::{ExtractConfig, Extraction, HighdSource, extract_recording, read_recording};
+use anyhow::{Context, Result, bail};
+use cautraj_ingest::{
+    Dataset, ExtractConfig, Extraction, HighdSource, extract_recording, read_recording,
+};
 use cautraj_risk::{AnyField, FieldKind, InteractionStrength, RiskConfig};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -11,10 +15,22 @@ use rayon::prelude::*;
 
 #[derive(Args, Debug)]
 pub struct ExtractArgs {
-    /// highD folder with XX_recordingMeta.csv, XX_tracksMeta.csv, XX_tracks.csv files.
+    /// highD folder with XX_recordingMeta.csv, XX_tracksMeta.csv, XX_tracks.csv files
+    /// (repeatable).
     #[arg(long)]
-    pub highd: PathBuf,
-    /// Only these recording ids (comma separated), e.g. 1,5,7.
+    pub highd: Vec<PathBuf>,
+    /// CitySim folder with one CSV per video, or its parent with `Trajectories/` (repeatable).
+    #[arg(long)]
+    pub citysim: Vec<PathBuf>,
+    /// NGSIM combined CSV or 18-column trajectories-*.txt file, or a folder of them
+    /// (repeatable).
+    #[arg(long)]
+    pub ngsim: Vec<PathBuf>,
+    /// exiD folder with XX_recordingMeta.csv, XX_tracksMeta.csv, XX_tracks.csv (or its
+    /// parent with `data/`) (repeatable).
+    #[arg(long)]
+    pub exid: Vec<PathBuf>,
+    /// Only these recording ids (comma separated), e.g. 1,5,7 (highD, CitySim and exiD).
     #[arg(long, value_delimiter = ',')]
     pub recordings: Option<Vec<u32>>,
     /// Output folder.
@@ -73,12 +89,102 @@ pub fn extract_highd(src: &HighdSource, cfg: &ExtractConfig, quiet: bool) -> Res
     Ok(all)
 }
 
+/// Reads and extracts every recording of several datasets, pooled (in parallel, with a
+/// progress bar). Cases keep their dataset's `source` name; when one dataset kind is given
+/// more than once, the recording ids of its `k`-th occurrence (0-based) are offset by
+/// `100 000 · k` so that `(source, recording, lcv)` stays unique.
+pub fn extract_datasets(
+    datasets: &[Dataset],
+    recordings: Option<&[u32]>,
+    cfg: &ExtractConfig,
+    quiet: bool,
+) -> Result<Extraction> {
+    let mut units = Vec::new();
+    let mut seen: std::collections::HashMap<&'static str, u32> = Default::default();
+    for ds in datasets {
+        let k = seen.entry(ds.name()).or_insert(0);
+        let offset = 100_000 * *k;
+        *k += 1;
+        let us = ds
+            .units(recordings)
+            .with_context(|| format!("{ds}: cannot list the input"))?;
+        units.extend(us.into_iter().map(|u| (offset, u)));
+    }
+    if units.is_empty() {
+        bail!("no recordings to read (check --recordings)");
+    }
+    let pb = progress(units.len() as u64, "files", quiet);
+    let parts: Vec<Extraction> = units
+        .par_iter()
+        .map(|(offset, u)| {
+            let recs = u.read()?;
+            let mut ex = Extraction::default();
+            for mut rec in recs {
+                rec.id += offset;
+                ex.merge(extract_recording(&rec, cfg));
+            }
+            pb.inc(1);
+            Ok::<_, cautraj_ingest::IngestError>(ex)
+        })
+        .collect::<std::result::Result<_, _>>()?;
+    pb.finish_and_clear();
+    let mut all = Extraction::default();
+    for p in parts {
+        all.merge(p);
+    }
+    Ok(all)
+}
+
+/// The datasets named on the command line, highD first, then CitySim, NGSIM, exiD.
+pub fn datasets_of(a: &ExtractArgs) -> Result<Vec<Dataset>> {
+    let mut ds = Vec::new();
+    for p in &a.highd {
+        if !p.is_dir() {
+            bail!("{}: not a folder", p.display());
+        }
+        ds.push(Dataset::Highd(p.clone()));
+    }
+    for p in &a.citysim {
+        if !p.is_dir() {
+            bail!("{}: not a folder", p.display());
+        }
+        ds.push(Dataset::Citysim(p.clone()));
+    }
+    for p in &a.ngsim {
+        if !p.exists() {
+            bail!("{}: no such file or folder", p.display());
+        }
+        ds.push(Dataset::Ngsim(p.clone()));
+    }
+    for p in &a.exid {
+        if !p.is_dir() {
+            bail!("{}: not a folder", p.display());
+        }
+        ds.push(Dataset::Exid(p.clone()));
+    }
+    if ds.is_empty() {
+        bail!(
+            "no input: give at least one of --highd DIR, --citysim DIR, --ngsim FILE, --exid DIR"
+        );
+    }
+    Ok(ds)
+}
+
 pub fn print_summary(ex: &Extraction) {
+    let mut per: std::collections::BTreeMap<&str, usize> = Default::default();
+    for lc in &ex.lane_changes {
+        *per.entry(lc.id.source.as_str()).or_default() += 1;
+    }
     println!("recordings  {:>8}", ex.recordings);
     println!("vehicles    {:>8}", ex.vehicles);
     println!("rows        {:>8}", ex.rows);
     println!("candidates  {:>8}", ex.candidates);
     println!("valid       {:>8}", ex.lane_changes.len());
+    if per.len() > 1 {
+        for (source, n) in &per {
+            println!("  {source:<24}{n:>8}");
+        }
+    }
     println!("rejected by reason:");
     for (reason, n) in ex.rejection_counts() {
         if n > 0 {
@@ -125,15 +231,18 @@ pub fn print_distribution(name: &str, v: &[f64]) {
 }
 
 pub fn run(a: &ExtractArgs) -> Result<()> {
-    if !a.highd.is_dir() {
-        bail!("{}: not a folder", a.highd.display());
-    }
+    let datasets = datasets_of(a)?;
     let cfg = load_config(a.config.as_ref())?;
-    let src = HighdSource {
-        dir: a.highd.clone(),
-        recordings: a.recordings.clone(),
+    let ex = if let [Dataset::Highd(dir)] = datasets.as_slice() {
+        // the highD-only path, reading recording by recording as before
+        let src = HighdSource {
+            dir: dir.clone(),
+            recordings: a.recordings.clone(),
+        };
+        extract_highd(&src, &cfg, a.quiet)?
+    } else {
+        extract_datasets(&datasets, a.recordings.as_deref(), &cfg, a.quiet)?
     };
-    let ex = extract_highd(&src, &cfg, a.quiet)?;
     let risk = build_risk(&a.field, a.risk_config.as_ref(), &ex.lane_changes)?;
     let table = cautraj_ingest::feature_table(&ex.lane_changes, cfg.aggregate, Some(&risk));
     let paths = cautraj_ingest::write_outputs(&a.out, &ex, &table, Some(&risk))?;
