@@ -194,7 +194,11 @@ pub fn read_exid(files: &ExidFiles) -> Result<Recording, IngestError> {
         .map_err(|_| IngestError::cell(p, 1, "recordingId", "not a valid id"))?;
     let frame_rate = f64s(&df, "frameRate")[0];
     let step = frame_rate / SAMPLE_RATE_HZ;
-    if !(frame_rate > 0.0) || (step - step.round()).abs() > 1e-9 || step.round() < 1.0 {
+    if frame_rate.is_nan()
+        || frame_rate <= 0.0
+        || (step - step.round()).abs() > 1e-9
+        || step.round() < 1.0
+    {
         return Err(IngestError::cell(
             p,
             1,
@@ -228,7 +232,7 @@ pub fn read_exid(files: &ExidFiles) -> Result<Recording, IngestError> {
             if ids[i] < 0 || ids[i] >= (u32::MAX / 2) as i64 {
                 return Err(IngestError::cell(p, row, "trackId", "not a valid id"));
             }
-            if !(w[i] > 0.0) {
+            if w[i].is_nan() || w[i] <= 0.0 {
                 return Err(IngestError::cell(
                     p,
                     row,
@@ -236,7 +240,7 @@ pub fn read_exid(files: &ExidFiles) -> Result<Recording, IngestError> {
                     "vehicle width must be positive",
                 ));
             }
-            if !(l[i] > 0.0) {
+            if l[i].is_nan() || l[i] <= 0.0 {
                 return Err(IngestError::cell(
                     p,
                     row,

@@ -361,7 +361,7 @@ pub fn read_ngsim(
                 "not a time on the 100 ms grid",
             ));
         }
-        if !(c.length[r] > 0.0) {
+        if c.length[r].is_nan() || c.length[r] <= 0.0 {
             return Err(IngestError::cell(
                 path,
                 row,
@@ -369,7 +369,7 @@ pub fn read_ngsim(
                 "vehicle length must be positive",
             ));
         }
-        if !(c.width[r] > 0.0) {
+        if c.width[r].is_nan() || c.width[r] <= 0.0 {
             return Err(IngestError::cell(
                 path,
                 row,

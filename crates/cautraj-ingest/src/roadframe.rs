@@ -88,7 +88,7 @@ impl LanePoints {
         let det = cxx * cyy - cxy * cxy;
         let disc = (0.25 * tr * tr - det).max(0.0).sqrt();
         let (l1, l2) = (0.5 * tr + disc, 0.5 * tr - disc);
-        if !(l1 > 4.0 * l2.max(0.0)) || !th.is_finite() {
+        if l1.is_nan() || l1 <= 4.0 * l2.max(0.0) || !th.is_finite() {
             return m;
         }
         let u = (th.cos(), th.sin());
@@ -117,7 +117,7 @@ pub fn carriageway_axes(
     for (&id, pts) in order {
         let d = pts.direction();
         let l = d.0.hypot(d.1);
-        if !(l > 0.0) || !l.is_finite() {
+        if l.is_nan() || l <= 0.0 || !l.is_finite() {
             continue;
         }
         let d = (d.0 / l, d.1 / l);
@@ -143,11 +143,7 @@ pub fn carriageway_axes(
         .map(|(u, _, ids)| (Direction::Lower, Axis::new(u, y_down), ids))
         .collect();
     match out.len() {
-        1 => {
-            if out[0].1.u.0 < 0.0 {
-                out[0].0 = Direction::Upper;
-            }
-        }
+        1 if out[0].1.u.0 < 0.0 => out[0].0 = Direction::Upper,
         2 => {
             let (a, b) = if out[0].1.u.0 >= out[1].1.u.0 {
                 (0, 1)
@@ -230,11 +226,10 @@ fn split(a: &[f64], b: &[f64]) -> f64 {
         .collect();
     all.sort_by(|x, y| x.0.total_cmp(&y.0));
     // errors with the threshold after position i (i = 0..=n): #b in [0, i) + #a in [i, n)
-    let n = all.len();
     let mut err = a.len();
     let mut best = (err, vec![0usize]);
-    for i in 0..n {
-        if all[i].1 {
+    for (i, &(_, upper)) in all.iter().enumerate() {
+        if upper {
             err += 1;
         } else {
             err -= 1;
@@ -359,8 +354,9 @@ pub fn resample(
 /// ahead / behind is the left/right preceding / following. A vehicle outside the
 /// carriageway's driving lanes has no neighbours.
 pub fn derive_neighbours(rec: &mut Recording) {
-    // time key → (direction, lane, s, length, track index, state index)
-    let mut at: HashMap<i64, Vec<(Direction, i32, f64, f64, u32)>> = HashMap::new();
+    // time key → (direction, lane, s, length, track id) of every vehicle then
+    type Slot = (Direction, i32, f64, f64, u32);
+    let mut at: HashMap<i64, Vec<Slot>> = HashMap::new();
     for tr in &rec.tracks {
         for st in &tr.states {
             let k = (st.t / SAMPLE_DT).round() as i64;
