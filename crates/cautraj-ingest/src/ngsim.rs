@@ -32,7 +32,7 @@ use std::path::{Path, PathBuf};
 
 use cautraj_core::{Direction, Recording, SourceError, Track, TrajectorySource, VehicleClass};
 
-use crate::csvscan::{f64s, float, i64s, int, read_header, scan, string, strs};
+use crate::csvscan::{f64s, float, i64s, int, read_header, scan, string};
 use crate::error::IngestError;
 use crate::roadframe::{
     RawSample, Resample, carriageways_from_tracks, derive_neighbours, resample,
@@ -141,7 +141,9 @@ struct Columns {
     width: Vec<f64>,
     class: Vec<i64>,
     lane: Vec<i64>,
-    location: Vec<String>,
+    /// Location of each row, as an index into `locations` (sorted by name).
+    location: Vec<u32>,
+    locations: Vec<String>,
     /// Column names for error messages: (vehicle, time, x, y, length, width, class, lane).
     names: [&'static str; 8],
 }
@@ -201,6 +203,7 @@ fn read_txt(path: &Path) -> Result<Columns, IngestError> {
         class: Vec::new(),
         lane: Vec::new(),
         location: Vec::new(),
+        locations: vec![location],
         names: [
             "Vehicle_ID",
             "Global_Time",
@@ -271,7 +274,7 @@ fn read_txt(path: &Path) -> Result<Columns, IngestError> {
     if c.vehicle.is_empty() {
         return Err(IngestError::file(path, "no data rows"));
     }
-    c.location = vec![location; c.vehicle.len()];
+    c.location = vec![0; c.vehicle.len()];
     Ok(c)
 }
 
@@ -306,6 +309,38 @@ fn read_csv(path: &Path) -> Result<Columns, IngestError> {
             string("Location"),
         ],
     )?;
+    // intern the location names (the real file has millions of rows, four names)
+    let (location, locations) = {
+        let ca = df
+            .column("Location")
+            .and_then(|c| c.str().cloned())
+            .map_err(|e| IngestError::file(path, e.to_string()))?;
+        let mut names: Vec<String> = Vec::new();
+        let mut raw: Vec<u32> = Vec::with_capacity(ca.len());
+        let mut index: HashMap<String, u32> = HashMap::new();
+        for v in ca.iter() {
+            let v = v.unwrap_or("").trim();
+            let k = match index.get(v) {
+                Some(&k) => k,
+                None => {
+                    let k = names.len() as u32;
+                    names.push(v.to_string());
+                    index.insert(v.to_string(), k);
+                    k
+                }
+            };
+            raw.push(k);
+        }
+        // renumber by name order
+        let mut order: Vec<u32> = (0..names.len() as u32).collect();
+        order.sort_by(|&a, &b| names[a as usize].cmp(&names[b as usize]));
+        let mut rank = vec![0u32; names.len()];
+        for (r, &k) in order.iter().enumerate() {
+            rank[k as usize] = r as u32;
+        }
+        let sorted: Vec<String> = order.iter().map(|&k| names[k as usize].clone()).collect();
+        (raw.into_iter().map(|k| rank[k as usize]).collect::<Vec<u32>>(), sorted)
+    };
     Ok(Columns {
         vehicle: i64s(&df, "Vehicle_ID"),
         time: i64s(&df, "Global_Time"),
@@ -315,7 +350,8 @@ fn read_csv(path: &Path) -> Result<Columns, IngestError> {
         width: f64s(&df, width),
         class: i64s(&df, "v_Class"),
         lane: i64s(&df, "Lane_ID"),
-        location: strs(&df, "Location"),
+        location,
+        locations,
         names: [
             "Vehicle_ID",
             "Global_Time",
@@ -386,12 +422,9 @@ pub fn read_ngsim(
             ));
         }
     }
-    // locations in name order
-    let mut locs: Vec<&str> = c.location.iter().map(String::as_str).collect();
-    locs.sort_unstable();
-    locs.dedup();
-    let loc_index: HashMap<&str, usize> = locs.iter().enumerate().map(|(k, l)| (*l, k)).collect();
-    let loc_of: Vec<usize> = c.location.iter().map(|l| loc_index[l.as_str()]).collect();
+    // locations in name order (already sorted by the readers)
+    let locs: &[String] = &c.locations;
+    let loc_of: Vec<usize> = c.location.iter().map(|&l| l as usize).collect();
     let mut order: Vec<u32> = (0..n as u32).collect();
     order.sort_by_key(|&r| {
         let r = r as usize;
