@@ -339,7 +339,12 @@ fn read_csv(path: &Path) -> Result<Columns, IngestError> {
             rank[k as usize] = r as u32;
         }
         let sorted: Vec<String> = order.iter().map(|&k| names[k as usize].clone()).collect();
-        (raw.into_iter().map(|k| rank[k as usize]).collect::<Vec<u32>>(), sorted)
+        (
+            raw.into_iter()
+                .map(|k| rank[k as usize])
+                .collect::<Vec<u32>>(),
+            sorted,
+        )
     };
     Ok(Columns {
         vehicle: i64s(&df, "Vehicle_ID"),
