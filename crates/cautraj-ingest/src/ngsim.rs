@@ -8,7 +8,7 @@
 //!   site is one carriageway; it is reported as `Direction::Lower`.
 //! - **Lanes.** `Lane_ID` (1 = leftmost); the driving lanes are [`NgsimOptions::driving_lanes`]
 //!   (default 1–6: US-101's ramps 7 and 8 and I-80's on-ramp 7 are not lanes), their
-//!   boundaries estimated from the labels ([`lane_bounds`]).
+//!   boundaries estimated from the labels ([`lane_bounds`](crate::roadframe::lane_bounds)).
 //! - **Speeds and accelerations**: `v_Vel` / `v_Acc` have no lateral component and are
 //!   noisy; both components come from Savitzky–Golay first and second derivatives of `s`
 //!   and `d` at 10 Hz (default window 11 frames = 1.1 s, degree 2), then every 2nd frame
