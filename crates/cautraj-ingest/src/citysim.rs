@@ -11,8 +11,9 @@
 //!   direction 2), the other `Upper`. A vehicle belongs to the carriageway of most of its
 //!   lane-labelled samples (by its motion direction if it has none). Straight sections are
 //!   assumed: a curved site would need each lane's centre line.
-//! - **Lane boundaries** from the laneId labels ([`lane_bounds`](crate::roadframe::lane_bounds)); `laneId = −1` (no lane
-//!   polygon) is not a driving lane.
+//! - **Lane boundaries** from the laneId labels
+//!   ([`lane_bounds`](crate::roadframe::lane_bounds)); `laneId = −1` (no lane polygon) is
+//!   not a driving lane.
 //! - **Speeds and accelerations**: not published (the `speed` column, mph, is not needed):
 //!   Savitzky–Golay first and second derivatives of `s` and `d` at 30 fps (default window
 //!   15 frames = 0.5 s, degree 2; [`CitysimOptions`]), then every 6th frame (30 → 5 Hz,
