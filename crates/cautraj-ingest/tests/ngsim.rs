@@ -230,3 +230,57 @@ proptest! {
         }
     }
 }
+
+/// Deterministic noise in [−a, a] (a fixed-seed LCG, so the test is reproducible).
+fn noise(state: &mut u64, a: f64) -> f64 {
+    *state = state
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    ((*state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0) * a
+}
+
+#[test]
+fn smoothing_copes_with_position_noise() {
+    // ±0.15 ft (±4.6 cm) uniform noise on Local_X and Local_Y: the Savitzky–Golay derivatives
+    // must still give the same cases, within one 5 Hz sample
+    let cfg = sim_config();
+    let sim = simulate_recording(&cfg, 41, 1).unwrap();
+    let text = to_ngsim_csv(&sim, 0);
+    let mut st = 7u64;
+    let mut out = String::new();
+    for (k, line) in text.lines().enumerate() {
+        if k == 0 {
+            out.push_str(line);
+        } else {
+            let mut f: Vec<String> = line.split(',').map(str::to_string).collect();
+            for c in [4, 5] {
+                let v: f64 = f[c].parse().unwrap();
+                f[c] = format!("{:.3}", v + noise(&mut st, 0.15));
+            }
+            out.push_str(&f.join(","));
+        }
+        out.push('\n');
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("noisy.csv");
+    std::fs::write(&p, out).unwrap();
+    let recs = read_ngsim(&p, 1, &NgsimOptions::default()).unwrap();
+    let mut total = common::Score::default();
+    for (rec, dir_no) in recs.iter().zip([1u8, 2]) {
+        let log: Vec<_> = sim
+            .lane_changes
+            .iter()
+            .filter(|e| e.driving_direction == dir_no)
+            .cloned()
+            .collect();
+        let ex = extract_recording(rec, &Default::default());
+        total.add(common::score(&ex, &log, &|v| v, false));
+    }
+    eprintln!(
+        "noisy ngsim: {total:?} precision {:.3} recall {:.3}",
+        total.precision(),
+        total.recall()
+    );
+    assert!(total.extracted >= 10, "{total:?}");
+    assert!(total.precision() >= 0.9, "{total:?}");
+}
