@@ -24,6 +24,8 @@
 //! - **Class**: not published; longer than 7 m is a truck, otherwise a car.
 //! - **Neighbour ids**: not published; derived from lane and order along `s`
 //!   ([`derive_neighbours`]).
+//! - **Integers** (`frameNum`, `carId`, `laneId`) may be written as `2.0`; a fraction is an
+//!   error.
 //! - **Ids**: `carId` is kept, shifted by +1 for the whole file if a `carId` 0 occurs (0
 //!   means "none" in neighbour ids). Gaps of up to 1 s are interpolated; a longer gap splits
 //!   the track and later pieces get fresh ids above the largest id.
@@ -34,7 +36,7 @@ use std::path::{Path, PathBuf};
 use cautraj_core::{Direction, Recording, SourceError, Track, TrajectorySource, VehicleClass};
 use rayon::prelude::*;
 
-use crate::csvscan::{f64s, float, i64s, int, scan};
+use crate::csvscan::{f64s, float, scan};
 use crate::error::IngestError;
 use crate::roadframe::{
     Axis, LanePoints, RawSample, Resample, carriageway_axes, carriageways_from_tracks,
@@ -186,16 +188,35 @@ fn box_size(c: [(f64, f64); 4], axis: (f64, f64)) -> (f64, f64) {
 
 /// Reads one CitySim CSV as recording `id` (see the module documentation).
 pub fn read_citysim(path: &Path, id: u32, opt: &CitysimOptions) -> Result<Recording, IngestError> {
-    let mut specs = vec![int("frameNum"), int("carId"), int("laneId")];
+    // the integer columns are scanned as numbers: files written by pandas may carry `2.0`
+    let mut specs = vec![float("frameNum"), float("carId"), float("laneId")];
     for (x, y) in POINTS {
         specs.push(float(x));
         specs.push(float(y));
     }
     let df = scan(path, &specs)?;
     let n = df.height();
-    let frame = i64s(&df, "frameNum");
-    let car = i64s(&df, "carId");
-    let lane = i64s(&df, "laneId");
+    let integers = |name: &str| -> Result<Vec<i64>, IngestError> {
+        f64s(&df, name)
+            .into_iter()
+            .enumerate()
+            .map(|(i, v)| {
+                if v.fract() == 0.0 && v.abs() < 9.0e15 {
+                    Ok(v as i64)
+                } else {
+                    Err(IngestError::cell(
+                        path,
+                        i + 1,
+                        name,
+                        format!("`{v}` is not an integer"),
+                    ))
+                }
+            })
+            .collect()
+    };
+    let frame = integers("frameNum")?;
+    let car = integers("carId")?;
+    let lane = integers("laneId")?;
     let pts: Vec<(Vec<f64>, Vec<f64>)> = POINTS
         .iter()
         .map(|(x, y)| (f64s(&df, x), f64s(&df, y)))

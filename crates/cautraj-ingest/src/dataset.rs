@@ -63,7 +63,8 @@ impl Dataset {
             Dataset::Highd(p) | Dataset::Citysim(p) | Dataset::Ngsim(p) | Dataset::Exid(p) => p,
         }
     }
-    /// The units to read, in order; `recordings` restricts highD and exiD to those ids.
+    /// The units to read, in order; `recordings` restricts highD, CitySim and exiD to those
+    /// recording ids (NGSIM files are not filtered).
     pub fn units(&self, recordings: Option<&[u32]>) -> Result<Vec<DatasetUnit>, IngestError> {
         let keep = |id: u32| recordings.is_none_or(|r| r.contains(&id));
         Ok(match self {

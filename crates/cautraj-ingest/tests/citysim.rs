@@ -127,6 +127,18 @@ fn bad_cells_are_named() {
         e => panic!("{e}"),
     }
     std::fs::write(&p, &orig).unwrap();
+    // integers written as floats are fine, fractions are not (column 47 = laneId)
+    edit(&p, |l| {
+        let lane = l[4].rsplit(',').next().unwrap().to_string();
+        set_field(&mut l[4], 47, &format!("{lane}.0"));
+    });
+    read_citysim(&p, 1, &opt).unwrap();
+    edit(&p, |l| set_field(&mut l[4], 47, "2.5"));
+    match read_citysim(&p, 1, &opt).unwrap_err() {
+        IngestError::Cell { row, column, .. } => assert_eq!((row, column.as_str()), (4, "laneId")),
+        e => panic!("{e}"),
+    }
+    std::fs::write(&p, &orig).unwrap();
     edit(&p, |l| l[0] = l[0].replace("laneId", "lane"));
     assert!(matches!(
         read_citysim(&p, 1, &opt).unwrap_err(),
