@@ -1,7 +1,7 @@
 //! # cautraj-ingest
 //!
-//! Stage 1 of the pipeline: reads real dataset files (highD so far) with polars, normalises
-//! them to the road frame of DESIGN.md section 3 at 5 Hz, finds every lane change, splits it
+//! Stage 1 of the pipeline: reads real dataset files (highD, CitySim, NGSIM, exiD; see
+//! [`Dataset`]) with polars, normalises them to the road frame of DESIGN.md section 3 at 5 Hz, finds every lane change, splits it
 //! into the paper's three stages, picks FO / FT / BT, and builds the feature table of the
 //! paper's Tables 1 and 2 (plus `y` through any [`cautraj_core::InteractionRisk`]).
 //! It also writes and reads the pipeline's tables (Parquet, CSV, JSON), always atomically.
@@ -11,19 +11,29 @@
 //! [`IngestError`] that names the file, row and column. polars stays confined to this crate.
 
 pub mod cases;
+pub mod citysim;
 mod csvscan;
+pub mod dataset;
 pub mod error;
+pub mod exid;
 pub mod extract;
 pub mod features;
 pub mod highd;
+pub mod ngsim;
 pub mod output;
+pub mod roadframe;
+pub mod smooth;
 
 pub use cases::read_cases;
+pub use citysim::{CitysimOptions, CitysimSource, discover_citysim, read_citysim};
+pub use dataset::{Dataset, DatasetUnit};
 pub use error::IngestError;
+pub use exid::{ExidFiles, ExidSource, discover_exid, read_exid};
 pub use extract::{
     Aggregate, AlongsidePolicy, ExtractConfig, Extraction, RejectedCase, Rejection,
     extract_recording,
 };
 pub use features::feature_table;
 pub use highd::{HighdFiles, HighdSource, discover, read_recording};
+pub use ngsim::{NgsimOptions, NgsimSource, read_ngsim};
 pub use output::{read_table, write_outputs, write_table_csv, write_table_parquet};

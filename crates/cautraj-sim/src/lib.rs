@@ -22,16 +22,21 @@ pub mod calibration;
 pub mod citysim;
 pub mod config;
 mod driver;
+pub mod exid;
 mod geometry;
 pub mod highd;
 pub mod intervene;
+pub mod ngsim;
 pub mod output;
 pub mod recording;
 mod world;
 
 pub use calibration::{CalibrationRow, calibration_table, format_calibration_table};
-pub use citysim::{to_citysim_csv, write_citysim};
+pub use citysim::{
+    CitysimLayout, to_citysim_csv, to_citysim_csv_with, write_citysim, write_citysim_with,
+};
 pub use config::{ClassConfig, Dist, SimConfig};
+pub use exid::{ExidFiles, ExidLayout, to_exid_files, write_exid};
 pub use highd::{
     HighdFiles, SimulationRecord, resimulate, simulated_recordings, to_highd_files, write_highd,
 };
@@ -39,6 +44,7 @@ pub use intervene::{
     InterventionRequest, Treatment, TrueEffect, intervene, intervene_batch, intervene_batch_every,
     true_effects, true_effects_measured, true_effects_measured_5hz,
 };
+pub use ngsim::{append_ngsim_csv, to_ngsim_csv, to_ngsim_txt};
 pub use output::{LaneChangeLogEntry, SimOutput, SimTrack, TrackRow};
 pub use recording::{SimSource, to_recording};
 
