@@ -52,7 +52,7 @@ fn run() -> Result<()> {
         }
         "" | "help" | "--help" | "-h" => {
             println!(
-                "usage: cargo xtask reproduce [--data sim|highd:DIR] [--out DIR] [--quick] [--seed S]"
+                "usage: cargo xtask reproduce [--data sim|highd:DIR|citysim:DIR|ngsim:FILE|exid:DIR] [--out DIR] [--quick] [--seed S]"
             );
             Ok(())
         }

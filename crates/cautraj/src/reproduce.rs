@@ -9,8 +9,8 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use cautraj_core::{FeatureTable, Role, Stage, table::TREATMENTS};
 use cautraj_ingest::{
-    Aggregate, ExtractConfig, Extraction, HighdFiles, HighdSource, extract_recording,
-    feature_table, read_recording, write_outputs,
+    Aggregate, ExtractConfig, Extraction, HighdFiles, extract_recording, feature_table,
+    read_recording, write_outputs,
 };
 use cautraj_risk::{AnyField, InteractionStrength};
 use cautraj_sim::{SimConfig, Treatment, simulate_recording, write_highd};
@@ -33,7 +33,8 @@ const PAPER_CATE_MEAN: [f64; 8] = [0.56, 0.36, 0.93, 0.12, 1.25, -0.47, -0.2, 0.
 
 #[derive(Args, Debug)]
 pub struct ReproduceArgs {
-    /// `sim` (default: simulate until enough valid lane changes) or `highd:DIR`.
+    /// `sim` (default: simulate until enough valid lane changes), or a dataset:
+    /// `highd:DIR`, `citysim:DIR`, `ngsim:FILE` or `exid:DIR`.
     #[arg(long, default_value = "sim")]
     pub data: String,
     /// Output folder.
@@ -307,25 +308,30 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
             build_risk("gaussian", None, &[])?.with_lane_width(lane_width_of(&sim_config()))?;
         let d = simulate_data(a, target, &risk, &a.out.join("data"))?;
         (d, risk)
-    } else if let Some(dir) = a.data.strip_prefix("highd:") {
-        let src = HighdSource {
-            dir: PathBuf::from(dir),
-            recordings: None,
-        };
-        let ex = crate::extract::extract_highd(&src, &ExtractConfig::default(), a.quiet)?;
+    } else {
+        let ds = cautraj_ingest::Dataset::parse(&a.data).with_context(|| {
+            format!(
+                "--data must be `sim`, `highd:DIR`, `citysim:DIR`, `ngsim:FILE` or `exid:DIR` (got `{}`)",
+                a.data
+            )
+        })?;
+        let ex = crate::extract::extract_datasets(
+            std::slice::from_ref(&ds),
+            None,
+            &ExtractConfig::default(),
+            a.quiet,
+        )?;
         let risk = build_risk("gaussian", None, &ex.lane_changes)?;
         let n = ex.recordings;
         (
             Data {
-                source: format!("highD folder {dir}"),
+                source: ds.to_string(),
                 extraction: ex,
                 truth: None,
                 recordings: n,
             },
             risk,
         )
-    } else {
-        bail!("--data must be `sim` or `highd:DIR` (got `{}`)", a.data);
     };
     timings.push((
         "data (simulate + read + extract + truth)",

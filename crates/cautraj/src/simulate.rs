@@ -6,7 +6,7 @@ use anyhow::Result;
 use cautraj_sim::{
     SimConfig, calibration_table, format_calibration_table, simulate_recording, write_highd,
 };
-use clap::Args;
+use clap::{Args, ValueEnum};
 use rayon::prelude::*;
 
 use crate::extract::progress;
@@ -33,8 +33,19 @@ pub struct SimulateArgs {
     /// Print the calibration table against highD recording 01.
     #[arg(long)]
     pub calibration: bool,
+    /// File format of the recordings: highD (default), CitySim (one CSV per recording,
+    /// feet, 30 fps) or exiD (three CSVs per recording, centroids, y up).
+    #[arg(long, value_enum, default_value_t = Format::Highd)]
+    pub format: Format,
     #[arg(long)]
     pub quiet: bool,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Format {
+    Highd,
+    Citysim,
+    Exid,
 }
 
 pub fn load_config(a: &SimulateArgs) -> Result<SimConfig> {
@@ -56,7 +67,17 @@ pub fn run(a: &SimulateArgs) -> Result<()> {
         .into_par_iter()
         .map(|id| {
             let sim = simulate_recording(&cfg, a.seed + id as u64 - 1, id)?;
-            write_highd(&a.out, id, &sim)?;
+            match a.format {
+                Format::Highd => {
+                    write_highd(&a.out, id, &sim)?;
+                }
+                Format::Citysim => {
+                    cautraj_sim::write_citysim(&a.out, &format!("SimFreeway-{id:02}"), &sim)?;
+                }
+                Format::Exid => {
+                    cautraj_sim::write_exid(&a.out, id, &sim, &Default::default())?;
+                }
+            }
             pb.inc(1);
             Ok(sim)
         })

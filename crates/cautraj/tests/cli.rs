@@ -236,3 +236,81 @@ fn plan_every_extracted_case() {
     }
     assert!(!dir.path().join("bad").exists(), "no output on error");
 }
+
+/// `reproduce --data` takes every dataset spec; on the tiny CitySim fixture it gets as far
+/// as the extraction and stops with a clear message, and a bad spec lists the forms.
+#[test]
+fn reproduce_reads_other_datasets_and_rejects_bad_specs() {
+    let out = tempfile::tempdir().unwrap();
+    let spec = format!("citysim:{}", fixtures().join("citysim").display());
+    let o = bin()
+        .args(["reproduce", "--quiet", "--quick", "--data", &spec, "--out"])
+        .arg(out.path())
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("only 2 valid lane changes"), "{err}");
+    let o = bin()
+        .args(["reproduce", "--quiet", "--data", "kitti:/x", "--out"])
+        .arg(out.path())
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("citysim:DIR") && err.contains("kitti"),
+        "{err}"
+    );
+}
+
+/// `simulate --format citysim|exid` writes files that `extract` reads with the matching
+/// reader, finding the same lane changes as in the highD format.
+#[test]
+fn simulate_in_other_formats_then_extract() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut valid = Vec::new();
+    for (format, flag) in [
+        ("highd", "--highd"),
+        ("citysim", "--citysim"),
+        ("exid", "--exid"),
+    ] {
+        let data = dir.path().join(format);
+        let o = bin()
+            .args([
+                "simulate",
+                "--quiet",
+                "--minutes",
+                "4",
+                "--seed",
+                "3",
+                "--format",
+                format,
+            ])
+            .arg("--out")
+            .arg(&data)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let out = dir.path().join(format!("ex-{format}"));
+        let o = bin()
+            .args(["extract", "--quiet", flag])
+            .arg(&data)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{format}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let t = cautraj_ingest::read_table(&out.join("lane_changes.parquet")).unwrap();
+        let mut ids: Vec<u32> = t.ids.iter().map(|i| i.lcv).collect();
+        ids.sort();
+        valid.push(ids);
+    }
+    assert!(!valid[0].is_empty());
+    assert_eq!(valid[1], valid[0], "citysim finds the highD cases");
+    assert_eq!(valid[2], valid[0], "exid finds the highD cases");
+}
