@@ -683,13 +683,20 @@ impl Recorder {
             .iter()
             .map(|t| (t.id, t.index + 1))
             .collect();
+        let from = self.from.max(1);
         for t in &baseline.tracks {
+            if (t.final_frame() as i64) < from || (t.initial_frame() as i64) > until {
+                continue;
+            }
             let idx = t.index as usize;
             let mut any = false;
-            for r in t.rows.iter().filter(|r| {
-                let f = r.frame as i64;
-                f >= self.from && f <= until && f >= 1 && f % self.every == 0
-            }) {
+            // rows are in frame order: cut the window by binary search
+            let a = t.rows.partition_point(|r| (r.frame as i64) < from);
+            let b = t.rows.partition_point(|r| (r.frame as i64) <= until);
+            for r in t.rows[a..b.max(a)]
+                .iter()
+                .filter(|r| r.frame as i64 % self.every == 0)
+            {
                 if self.meta.len() <= idx {
                     self.meta.resize(idx + 1, None);
                     self.rows.resize_with(idx + 1, Vec::new);
