@@ -365,6 +365,14 @@ impl Tree {
         &self.leaf_members[self.leaf_offsets[leaf] as usize..self.leaf_offsets[leaf + 1] as usize]
     }
 
+    /// The same tree without the kept leaf samples (structure, leaf values and counts only),
+    /// e.g. once per-leaf statistics have been computed from them.
+    pub fn without_leaf_samples(mut self) -> Self {
+        self.leaf_offsets = Vec::new();
+        self.leaf_members = Vec::new();
+        self
+    }
+
     /// Prediction for a raw feature row.
     pub fn predict_row(&self, x: &[f64]) -> f64 {
         self.leaf_values[self.leaf_of(x)]
