@@ -16,11 +16,17 @@
 //! * variance: the between-group variance of the per-group moment, minus the within-group
 //!   Monte-Carlo part, over the squared Jacobian Σ α T̃² — pointwise normal intervals.
 //!
-//! The tree engine of cautraj-learn was not available when this was written; the trees
-//! here are exact (sort-based) on the few effect-modifier columns, which is cheap because X
-//! is low-dimensional (Table 3 uses one conditional variable per treatment).
+//! The trees are grown by cautraj-learn's histogram tree engine
+//! ([`cautraj_learn::tree::grow_tree`]) with the residual-moment [`SplitRule`] below
+//! (relabelling at every node, honest leaves populated by the estimation half, empty leaves
+//! pruned); the sampling of little bags, the leaf moments and the variance live here.
+//! X is binned once per forest (≤ 255 quantile bins per column: exact splits below 255
+//! distinct values, quantile thresholds above).
 
 use cautraj_core::MatRef;
+use cautraj_learn::binning::{BinMapper, BinnedMatrix, MAX_BINS};
+use cautraj_learn::rng::SplitMix64;
+use cautraj_learn::tree::{GrowOptions, NodeStats, SplitRule, Tree, TreeParams, grow_tree};
 use rand::RngExt;
 use rand::seq::SliceRandom;
 use rayon::prelude::*;
@@ -70,44 +76,78 @@ impl Default for ForestConfig {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-enum TreeNode {
-    Split {
-        feature: usize,
-        threshold: f64,
-        left: u32,
-        right: u32,
-    },
-    /// Leaf means of T̃ỹ and T̃² over its estimation rows.
-    Leaf { a: f64, b: f64, n: u32 },
-}
-
+/// One honest tree of the engine with the leaf means of T̃ỹ and T̃² over its estimation rows.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-struct Tree {
-    nodes: Vec<TreeNode>,
+struct CausalTree {
+    tree: Tree,
+    /// Per leaf of `tree`: (mean T̃ỹ, mean T̃²).
+    moments: Vec<(f64, f64)>,
 }
 
-impl Tree {
-    fn leaf(&self, x: &[f64]) -> (f64, f64, u32) {
-        let mut k = 0usize;
-        loop {
-            match self.nodes[k] {
-                TreeNode::Split {
-                    feature,
-                    threshold,
-                    left,
-                    right,
-                } => k = if x[feature] <= threshold { left } else { right } as usize,
-                TreeNode::Leaf { a, b, n } => return (a, b, n),
-            }
+impl CausalTree {
+    fn leaf(&self, x: &[f64]) -> (f64, f64) {
+        self.moments[self.tree.leaf_of(x)]
+    }
+}
+
+/// The split rule of eq. 12 on the engine: at every node the samples are relabelled into
+/// the pseudo-outcomes ρ_i = T̃_i (ỹ_i − θ_P T̃_i) (the gradient of the moment at the
+/// parent's θ_P = Σ T̃ỹ / Σ T̃²), and a split is worth Σ_children (Σ ρ)² / n_child minus the
+/// parent's (Σ ρ)² / n (the CART criterion on ρ).
+struct MomentRule<'a> {
+    yr: &'a [f64],
+    tr: &'a [f64],
+}
+
+impl SplitRule for MomentRule<'_> {
+    fn n_stats(&self) -> usize {
+        1
+    }
+    fn relabel_per_node(&self) -> bool {
+        true
+    }
+    fn relabel(&self, samples: &[u32], out: &mut [f64]) -> bool {
+        let (mut sa, mut sb) = (0.0, 0.0);
+        for &i in samples {
+            let (t, y) = (self.tr[i as usize], self.yr[i as usize]);
+            sa += t * y;
+            sb += t * t;
         }
+        if sb <= 0.0 {
+            return false;
+        }
+        let theta_p = sa / sb;
+        for (o, &i) in out.iter_mut().zip(samples) {
+            let (t, y) = (self.tr[i as usize], self.yr[i as usize]);
+            *o = t * (y - theta_p * t);
+        }
+        true
     }
-    fn n_leaves(&self) -> usize {
-        self.nodes
-            .iter()
-            .filter(|n| matches!(n, TreeNode::Leaf { .. }))
-            .count()
+    fn split_gain(&self, p: NodeStats<'_>, l: NodeStats<'_>, r: NodeStats<'_>) -> Option<f64> {
+        let sq = |s: NodeStats<'_>| s.sums[0] * s.sums[0] / s.count as f64;
+        let parent = sq(p);
+        // a relative tolerance keeps rounding noise from making splits of a flat moment
+        Some(sq(l) + sq(r) - parent - 1e-14 * parent.abs())
     }
+    fn leaf_value(&self, samples: &[u32]) -> f64 {
+        let (a, b) = leaf_moments(self, samples);
+        if b > 0.0 { a / b } else { 0.0 }
+    }
+}
+
+/// Means of T̃ỹ and T̃² over a leaf's estimation rows (the pieces of θ(x), eq. 13).
+fn leaf_moments(rule: &MomentRule<'_>, rows: &[u32]) -> (f64, f64) {
+    if rows.is_empty() {
+        return (0.0, 0.0);
+    }
+    let (mut a, mut b) = (0.0, 0.0);
+    for &i in rows {
+        let (t, y) = (rule.tr[i as usize], rule.yr[i as usize]);
+        a += t * y;
+        b += t * t;
+    }
+    let n = rows.len() as f64;
+    (a / n, b / n)
 }
 
 /// A fitted causal forest.
@@ -116,7 +156,7 @@ pub struct CausalForest {
     cfg: ForestConfig,
     n_train: usize,
     p: usize,
-    trees: Vec<Tree>,
+    trees: Vec<CausalTree>,
     /// Per group: which training rows are in its half-sample (for out-of-bag prediction).
     in_half: Vec<Vec<bool>>,
 }
@@ -130,12 +170,6 @@ pub struct ForestPrediction {
     pub upper: Vec<f64>,
     /// Forest estimate of E[T̃² | X = x] (the Jacobian of the moment).
     pub jacobian: Vec<f64>,
-}
-
-struct Data<'a> {
-    x: MatRef<'a>,
-    yr: &'a [f64],
-    tr: &'a [f64],
 }
 
 impl CausalForest {
@@ -191,29 +225,52 @@ impl CausalForest {
             });
         }
         let n_groups = cfg.n_trees.div_ceil(g);
-        let data = Data {
-            x,
+        let mapper = BinMapper::fit(x, MAX_BINS).map_err(|e| CausalError::Config(e.to_string()))?;
+        let binned = mapper
+            .transform(x)
+            .map_err(|e| CausalError::Config(e.to_string()))?;
+        let rule = MomentRule {
             yr: y_res,
             tr: t_res,
         };
-        let built: Vec<(Vec<bool>, Vec<Tree>)> = (0..n_groups)
+        let p = x.ncols();
+        let mtry = cfg
+            .mtry
+            .unwrap_or_else(|| ((p as f64).sqrt().ceil() as usize + 20).min(p))
+            .clamp(1, p);
+        let params = TreeParams {
+            max_depth: cfg.max_depth,
+            min_leaf: cfg.min_leaf,
+            min_split: 2 * cfg.min_leaf,
+            balance: cfg.alpha.clamp(0.0, 0.5),
+            mtry: (mtry < p).then_some(mtry),
+            min_gain: 0.0,
+        };
+        let grower = Grower {
+            mapper: &mapper,
+            data: &binned,
+            rule: &rule,
+            params: &params,
+            cfg,
+        };
+        let built: Vec<(Vec<bool>, Vec<CausalTree>)> = (0..n_groups)
             .into_par_iter()
             .map(|gi| {
                 let mut r = rng(seed, 0xF0, gi as u64);
-                let mut rows: Vec<usize> = (0..n).collect();
-                rows.shuffle(&mut r);
-                let half_rows = &rows[..half];
+                let mut rows: Vec<u32> = (0..n as u32).collect();
+                let (half_rows, _) = rows.partial_shuffle(&mut r, half);
                 let mut mask = vec![false; n];
-                for &i in half_rows {
-                    mask[i] = true;
+                for &i in half_rows.iter() {
+                    mask[i as usize] = true;
                 }
                 let trees = (0..g)
                     .map(|ti| {
                         let mut rt = rng(seed, 0xF1 + gi as u64, ti as u64);
-                        let mut sub: Vec<usize> = half_rows.to_vec();
+                        let mut sub: Vec<u32> = half_rows.to_vec();
                         let (chosen, _) = sub.partial_shuffle(&mut rt, s);
                         let chosen = chosen.to_vec();
-                        grow_tree(&data, chosen, cfg, &mut rt)
+                        let tseed = rt.random::<u64>();
+                        grower.grow(chosen, &mut rt, tseed)
                     })
                     .collect();
                 (mask, trees)
@@ -238,7 +295,11 @@ impl CausalForest {
         self.trees.len()
     }
     pub fn mean_leaves(&self) -> f64 {
-        self.trees.iter().map(|t| t.n_leaves() as f64).sum::<f64>() / self.trees.len().max(1) as f64
+        self.trees
+            .iter()
+            .map(|t| t.tree.n_leaves() as f64)
+            .sum::<f64>()
+            / self.trees.len().max(1) as f64
     }
 
     /// θ(x) with pointwise intervals for new rows (all trees).
@@ -269,42 +330,51 @@ impl CausalForest {
         }
         let g = self.cfg.group_size.max(1);
         let z = norm_quantile(0.5 + self.cfg.level / 2.0);
-        let out: Vec<(f64, f64, f64)> = (0..x.nrows())
+        // rows in chunks, trees in the outer loop of a chunk (one tree's nodes stay in cache
+        // while it routes the chunk's rows); per row the trees are then read in tree order
+        const CHUNK: usize = 128;
+        let nt = self.trees.len();
+        let out: Vec<(f64, f64, f64)> = (0..x.nrows().div_ceil(CHUNK))
             .into_par_iter()
-            .map(|i| {
-                let xi = x.row(i);
-                // per used group: the trees' (a, b)
-                let mut stats: Vec<(f64, f64)> = Vec::with_capacity(self.trees.len());
-                let mut groups = 0usize;
-                for (gi, mask) in self.in_half.iter().enumerate() {
-                    if oob && mask[i] {
-                        continue;
-                    }
-                    groups += 1;
-                    for t in &self.trees[gi * g..(gi * g + g).min(self.trees.len())] {
-                        let (a, b, _) = t.leaf(xi);
-                        stats.push((a, b));
+            .flat_map_iter(|c| {
+                let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(x.nrows()));
+                let mut leaf = vec![(0.0, 0.0); (hi - lo) * nt];
+                for (ti, t) in self.trees.iter().enumerate() {
+                    for i in lo..hi {
+                        leaf[(i - lo) * nt + ti] = t.leaf(x.row(i));
                     }
                 }
-                if stats.is_empty() {
-                    // every group saw this row (tiny forests): fall back to all trees
-                    for t in &self.trees {
-                        let (a, b, _) = t.leaf(xi);
-                        stats.push((a, b));
-                    }
-                    groups = self.in_half.len();
-                }
-                let m = stats.len() as f64;
-                let abar = stats.iter().map(|s| s.0).sum::<f64>() / m;
-                let bbar = stats.iter().map(|s| s.1).sum::<f64>() / m;
-                let bbar = bbar.max(1e-300);
-                let theta = abar / bbar;
-                let var = if g > 1 && groups >= 2 {
-                    little_bag_variance(&stats, g, theta) / (bbar * bbar)
-                } else {
-                    0.0
-                };
-                (theta, var.max(0.0).sqrt(), bbar)
+                let mut stats: Vec<(f64, f64)> = Vec::with_capacity(nt);
+                (lo..hi)
+                    .map(|i| {
+                        let row = &leaf[(i - lo) * nt..(i - lo + 1) * nt];
+                        stats.clear();
+                        let mut groups = 0usize;
+                        for (gi, mask) in self.in_half.iter().enumerate() {
+                            if oob && mask[i] {
+                                continue;
+                            }
+                            groups += 1;
+                            stats.extend_from_slice(&row[gi * g..(gi * g + g).min(nt)]);
+                        }
+                        if stats.is_empty() {
+                            // every group saw this row (tiny forests): fall back to all trees
+                            stats.extend_from_slice(row);
+                            groups = self.in_half.len();
+                        }
+                        let m = stats.len() as f64;
+                        let abar = stats.iter().map(|s| s.0).sum::<f64>() / m;
+                        let bbar = stats.iter().map(|s| s.1).sum::<f64>() / m;
+                        let bbar = bbar.max(1e-300);
+                        let theta = abar / bbar;
+                        let var = if g > 1 && groups >= 2 {
+                            little_bag_variance(&stats, g, theta) / (bbar * bbar)
+                        } else {
+                            0.0
+                        };
+                        (theta, var.max(0.0).sqrt(), bbar)
+                    })
+                    .collect::<Vec<_>>()
             })
             .collect();
         let theta: Vec<f64> = out.iter().map(|o| o.0).collect();
@@ -323,199 +393,72 @@ impl CausalForest {
 /// consecutive runs of `g` trees: between-group variance minus the within-group Monte-Carlo
 /// share; when noise swamps the signal the (conservative) between-group variance is used.
 fn little_bag_variance(stats: &[(f64, f64)], g: usize, theta: f64) -> f64 {
-    let groups: Vec<&[(f64, f64)]> = stats.chunks(g).filter(|c| c.len() == g).collect();
-    let ng = groups.len();
+    let ng = stats.len() / g;
     if ng < 2 {
         return 0.0;
     }
     let psi = |s: &(f64, f64)| s.0 - theta * s.1;
-    let gm: Vec<f64> = groups
-        .iter()
-        .map(|c| c.iter().map(psi).sum::<f64>() / g as f64)
-        .collect();
-    let overall = gm.iter().sum::<f64>() / ng as f64;
-    let between = gm.iter().map(|m| (m - overall).powi(2)).sum::<f64>() / ng as f64;
-    let within = groups
-        .iter()
-        .zip(&gm)
-        .map(|(c, m)| c.iter().map(|s| (psi(s) - m).powi(2)).sum::<f64>() / (g - 1) as f64)
+    let groups = || stats.chunks_exact(g);
+    let group_mean = |c: &[(f64, f64)]| c.iter().map(psi).sum::<f64>() / g as f64;
+    let overall = groups().map(group_mean).sum::<f64>() / ng as f64;
+    let between = groups()
+        .map(|c| (group_mean(c) - overall).powi(2))
+        .sum::<f64>()
+        / ng as f64;
+    let within = groups()
+        .map(|c| {
+            let m = group_mean(c);
+            c.iter().map(|s| (psi(s) - m).powi(2)).sum::<f64>() / (g - 1) as f64
+        })
         .sum::<f64>()
         / ng as f64;
     let corrected = between - within / g as f64;
     if corrected > 0.0 { corrected } else { between }
 }
 
-fn leaf_stats(d: &Data<'_>, rows: &[usize]) -> (f64, f64, u32) {
-    if rows.is_empty() {
-        return (0.0, 0.0, 0);
-    }
-    let (mut a, mut b) = (0.0, 0.0);
-    for &i in rows {
-        a += d.tr[i] * d.yr[i];
-        b += d.tr[i] * d.tr[i];
-    }
-    let n = rows.len() as f64;
-    (a / n, b / n, rows.len() as u32)
+/// What every tree of one forest shares: the binned X, the rule and the limits.
+struct Grower<'a> {
+    mapper: &'a BinMapper,
+    data: &'a BinnedMatrix,
+    rule: &'a MomentRule<'a>,
+    params: &'a TreeParams,
+    cfg: &'a ForestConfig,
 }
 
-fn grow_tree(
-    d: &Data<'_>,
-    mut sub: Vec<usize>,
-    cfg: &ForestConfig,
-    r: &mut rand_chacha::ChaCha8Rng,
-) -> Tree {
-    let (split_rows, est_rows) = if cfg.honesty {
-        sub.shuffle(r);
-        let k =
-            ((sub.len() as f64 * cfg.honesty_fraction).round() as usize).clamp(1, sub.len() - 1);
-        let est = sub.split_off(k);
-        (sub, est)
-    } else {
-        (sub.clone(), sub)
-    };
-    let p = d.x.ncols();
-    let mtry = cfg
-        .mtry
-        .unwrap_or_else(|| ((p as f64).sqrt().ceil() as usize + 20).min(p))
-        .clamp(1, p);
-    // per feature, the node's rows sorted by that feature (presorted once, then stably
-    // partitioned down the tree: no sorting inside the nodes)
-    let presort = |rows: &[usize]| -> Vec<Vec<usize>> {
-        (0..p)
-            .map(|f| {
-                let mut v = rows.to_vec();
-                v.sort_by(|&a, &b| d.x.get(a, f).total_cmp(&d.x.get(b, f)));
-                v
-            })
-            .collect()
-    };
-    let mut tree = Tree { nodes: Vec::new() };
-    tree.nodes.push(TreeNode::Leaf {
-        a: 0.0,
-        b: 0.0,
-        n: 0,
-    });
-    let mut stack = vec![(0usize, presort(&split_rows), presort(&est_rows), 0usize)];
-    let mut feats: Vec<usize> = (0..p).collect();
-    let mut rho = vec![0.0; d.x.nrows()];
-    while let Some((k, srows, erows, depth)) = stack.pop() {
-        let ns = srows[0].len();
-        let split = if depth < cfg.max_depth && ns >= 2 * cfg.min_leaf {
-            feats.shuffle(r);
-            best_split(d, &srows, &erows, &feats[..mtry], cfg, &mut rho)
+impl Grower<'_> {
+    /// One honest tree on the subsample `sub`: a random `honesty_fraction` of it chooses the
+    /// splits, the rest populates the leaves (all of it does both without honesty).
+    fn grow(&self, mut sub: Vec<u32>, r: &mut rand_chacha::ChaCha8Rng, tseed: u64) -> CausalTree {
+        let (split_rows, est_rows) = if self.cfg.honesty {
+            sub.shuffle(r);
+            let k = ((sub.len() as f64 * self.cfg.honesty_fraction).round() as usize)
+                .clamp(1, sub.len() - 1);
+            let est = sub.split_off(k);
+            (sub, Some(est))
         } else {
-            None
+            (sub, None)
         };
-        match split {
-            None => {
-                let (a, b, n) = leaf_stats(d, &erows[0]);
-                tree.nodes[k] = TreeNode::Leaf { a, b, n };
-            }
-            Some((feature, threshold)) => {
-                let part = |lists: Vec<Vec<usize>>| -> (Vec<Vec<usize>>, Vec<Vec<usize>>) {
-                    lists
-                        .into_iter()
-                        .map(|l| {
-                            l.into_iter()
-                                .partition(|&i| d.x.get(i, feature) <= threshold)
-                        })
-                        .unzip()
-                };
-                let (sl, sr) = part(srows);
-                let (el, er) = part(erows);
-                let left = tree.nodes.len();
-                tree.nodes.push(TreeNode::Leaf {
-                    a: 0.0,
-                    b: 0.0,
-                    n: 0,
-                });
-                tree.nodes.push(TreeNode::Leaf {
-                    a: 0.0,
-                    b: 0.0,
-                    n: 0,
-                });
-                tree.nodes[k] = TreeNode::Split {
-                    feature,
-                    threshold,
-                    left: left as u32,
-                    right: (left + 1) as u32,
-                };
-                stack.push((left, sl, el, depth + 1));
-                stack.push((left + 1, sr, er, depth + 1));
-            }
+        let tree = grow_tree(
+            self.mapper,
+            self.data,
+            self.rule,
+            &split_rows,
+            self.params,
+            &GrowOptions {
+                features: None,
+                estimation: est_rows.as_deref(),
+                keep_leaf_samples: true,
+            },
+            &mut SplitMix64::new(tseed),
+        );
+        let moments = (0..tree.n_leaves())
+            .map(|l| leaf_moments(self.rule, tree.leaf_samples(l)))
+            .collect();
+        CausalTree {
+            tree: tree.without_leaf_samples(),
+            moments,
         }
     }
-    tree
-}
-
-/// The residual-moment split: relabel into ρ_i = T̃_i (ỹ_i − θ_P T̃_i) and maximise
-/// Σ_children (Σρ)²/n_child over thresholds of the candidate features. `srows[f]` /
-/// `erows[f]` are the node's split / estimation rows sorted by feature f.
-fn best_split(
-    d: &Data<'_>,
-    srows: &[Vec<usize>],
-    erows: &[Vec<usize>],
-    feats: &[usize],
-    cfg: &ForestConfig,
-    rho: &mut [f64],
-) -> Option<(usize, f64)> {
-    let rows = &srows[0];
-    let n = rows.len();
-    let (mut sa, mut sb) = (0.0, 0.0);
-    for &i in rows {
-        sa += d.tr[i] * d.yr[i];
-        sb += d.tr[i] * d.tr[i];
-    }
-    if sb <= 0.0 {
-        return None;
-    }
-    let theta_p = sa / sb;
-    let min_child = cfg
-        .min_leaf
-        .max((cfg.alpha * n as f64).ceil() as usize)
-        .max(1);
-    if n < 2 * min_child {
-        return None;
-    }
-    let mut rho_total = 0.0;
-    for &i in rows {
-        rho[i] = d.tr[i] * (d.yr[i] - theta_p * d.tr[i]);
-        rho_total += rho[i];
-    }
-    let parent_score = rho_total * rho_total / n as f64;
-    let mut best: Option<(usize, f64, f64)> = None;
-    for &f in feats {
-        let sorted = &srows[f];
-        let est = &erows[f];
-        let ne = est.len();
-        let mut left_sum = 0.0;
-        let mut el = 0usize;
-        for k in 0..n - 1 {
-            let (xk, xn) = (d.x.get(sorted[k], f), d.x.get(sorted[k + 1], f));
-            left_sum += rho[sorted[k]];
-            let nl = k + 1;
-            if xk == xn || nl < min_child {
-                continue;
-            }
-            if n - nl < min_child {
-                break;
-            }
-            let thr = 0.5 * (xk + xn);
-            while el < ne && d.x.get(est[el], f) <= thr {
-                el += 1;
-            }
-            if el == 0 || el == ne {
-                continue;
-            }
-            let right_sum = rho_total - left_sum;
-            let score = left_sum * left_sum / nl as f64 + right_sum * right_sum / (n - nl) as f64;
-            if score > parent_score + 1e-14 * parent_score.abs() && best.is_none_or(|b| score > b.2)
-            {
-                best = Some((f, thr, score));
-            }
-        }
-    }
-    best.map(|(f, t, _)| (f, t))
 }
 
 /// Draws a random permutation-free subsample helper for tests and tuning folds.
