@@ -22,19 +22,26 @@ fn main() {
             .expect("config json");
     }
     let t0 = Instant::now();
-    let steps: Mutex<Vec<(&'static str, Instant)>> = Mutex::new(Vec::new());
+    let steps: Mutex<Vec<(usize, &'static str, Instant)>> = Mutex::new(Vec::new());
     let a = analyse_with_progress(&table, &[], &cfg, &|p| {
-        steps.lock().unwrap().push((p.step, Instant::now()))
+        steps
+            .lock()
+            .unwrap()
+            .push((p.index, p.step, Instant::now()))
     })
     .expect("analysis");
     let secs = t0.elapsed().as_secs_f64();
-    let mut steps = steps.into_inner().unwrap();
-    steps.push(("end", Instant::now()));
+    // treatments run in parallel: step durations are taken within each treatment's own
+    // sequence of progress calls (wall time of that step, summed over treatments)
+    let steps = steps.into_inner().unwrap();
     let mut per_step: std::collections::BTreeMap<&str, f64> = Default::default();
-    for w in steps.windows(2) {
-        *per_step.entry(w[0].0).or_default() += (w[1].1 - w[0].1).as_secs_f64();
+    for k in 0..TREATMENTS.len() {
+        let mine: Vec<_> = steps.iter().filter(|s| s.0 == k).collect();
+        for w in mine.windows(2) {
+            *per_step.entry(w[0].1).or_default() += (w[1].2 - w[0].2).as_secs_f64();
+        }
     }
-    println!("time per step (all treatments): {per_step:.2?}");
+    println!("wall time per step, summed over treatments (they overlap): {per_step:.2?}");
     println!(
         "whole eight-treatment analysis, {} rows: {secs:.2} s (threads: {})",
         a.n_rows,

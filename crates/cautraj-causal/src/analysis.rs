@@ -8,6 +8,7 @@ use std::collections::BTreeMap;
 use cautraj_core::{
     EffectEstimate, EffectEstimator, EffectProblem, EstimateError, FeatureTable, Mat, MatRef,
 };
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::dml::{
@@ -36,7 +37,10 @@ pub enum NuisanceConfig {
 
 impl Default for NuisanceConfig {
     /// Gradient boosting with settings for small tables: 200 trees of depth 3, η = 0.05,
-    /// row subsampling 0.8, leaves of at least 5 rows.
+    /// row subsampling 0.8, leaves of at least 5 rows and 255 bins (64 bins is 3× faster at
+    /// the benchmark size with the same held-out R², `examples/gbm_timing.rs`, but its
+    /// benchmark-table coverage was 0.88 vs 0.89 averaged over three seeds and fell below
+    /// the 0.9 target at seed 0; kept at 255 until that is understood).
     fn default() -> Self {
         NuisanceConfig::Gbm(cautraj_learn::GbmParams {
             n_trees: 200,
@@ -335,9 +339,10 @@ pub fn analyse_with_progress(
     let y_raw = column(table, &cfg.outcome)?;
     let y_scale = ColumnScale::fit(&cfg.outcome, y_raw, cfg.scale)?;
     let y = y_scale.apply_all(y_raw);
-    let mut results = Vec::new();
-    let mut warnings = Vec::new();
-    for (k, &tname) in names.iter().enumerate() {
+    // treatments run in parallel; every random draw is seeded by the treatment index and
+    // the results are gathered in input order, so the output does not depend on scheduling
+    let one = |k: usize, tname: &str| -> Result<(TreatmentEffects, Vec<String>), CausalError> {
+        let mut warnings = Vec::new();
         let step = |s: &'static str| {
             progress(Progress {
                 index: k,
@@ -554,7 +559,7 @@ pub fn analyse_with_progress(
                 ));
             }
         }
-        results.push(TreatmentEffects {
+        let effects = TreatmentEffects {
             treatment: tname.to_string(),
             x: x_names,
             w: w_names,
@@ -595,7 +600,21 @@ pub fn analyse_with_progress(
                 lower: fit.lower,
                 upper: fit.upper,
             },
-        });
+        };
+        step("done");
+        Ok((effects, warnings))
+    };
+    let outcomes: Vec<Result<(TreatmentEffects, Vec<String>), CausalError>> = names
+        .par_iter()
+        .enumerate()
+        .map(|(k, &tname)| one(k, tname))
+        .collect();
+    let mut results = Vec::with_capacity(names.len());
+    let mut warnings = Vec::new();
+    for o in outcomes {
+        let (e, w) = o?;
+        results.push(e);
+        warnings.extend(w);
     }
     Ok(Analysis {
         n_rows: n,
