@@ -169,22 +169,34 @@ impl SplitRule for GradRule<'_> {
         true
     }
     fn split_gain(&self, p: NodeStats<'_>, l: NodeStats<'_>, r: NodeStats<'_>) -> Option<f64> {
+        self.split_gain_given(self.parent_term(p), p, l, r)
+    }
+    /// `G²/(H+λ)` of the parent (0 when `H + λ ≤ 0`).
+    fn parent_term(&self, p: NodeStats<'_>) -> f64 {
+        let h = p.sums[1] + self.lambda;
+        if h > 0.0 {
+            p.sums[0] * p.sums[0] / h
+        } else {
+            0.0
+        }
+    }
+    fn split_gain_given(
+        &self,
+        parent: f64,
+        _p: NodeStats<'_>,
+        l: NodeStats<'_>,
+        r: NodeStats<'_>,
+    ) -> Option<f64> {
         let (hl, hr) = (l.sums[1], r.sums[1]);
         if hl < self.min_child_weight || hr < self.min_child_weight {
             return None;
         }
         let lam = self.lambda;
-        let q = |g: f64, h: f64| {
-            if h + lam > 0.0 {
-                g * g / (h + lam)
-            } else {
-                0.0
-            }
-        };
         if hl + lam <= 0.0 || hr + lam <= 0.0 {
             return None;
         }
-        Some(0.5 * (q(l.sums[0], hl) + q(r.sums[0], hr) - q(p.sums[0], p.sums[1])))
+        let (gl, gr) = (l.sums[0], r.sums[0]);
+        Some(0.5 * (gl * gl / (hl + lam) + gr * gr / (hr + lam) - parent))
     }
     fn leaf_value(&self, samples: &[u32]) -> f64 {
         let (mut g, mut h) = (0.0, 0.0);

@@ -31,6 +31,11 @@ use crate::rng::SplitMix64;
 const SMALL_NODE: usize = 128;
 /// Histogram builds with at least this many (sample, feature) pairs run on rayon.
 const PAR_WORK: usize = 1 << 15;
+thread_local! {
+    /// Histogram buffers left over by the thread's previous tree (all of one width).
+    static HIST_POOL: std::cell::RefCell<Vec<Vec<f64>>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
 /// Flag marking right-child entries while `partition` computes new positions.
 const RIGHT: u32 = 1 << 31;
 
@@ -159,6 +164,28 @@ pub trait SplitRule: Sync {
     /// Value of a leaf populated by `samples` (the estimation samples of an honest tree).
     /// Must be finite, also for an empty slice.
     fn leaf_value(&self, samples: &[u32]) -> f64;
+
+    /// Optional fast path of the split search: the parent-only part of
+    /// [`SplitRule::split_gain`], computed once per node before its candidate splits are
+    /// scored with [`SplitRule::split_gain_given`]. The default computes nothing.
+    fn parent_term(&self, parent: NodeStats<'_>) -> f64 {
+        let _ = parent;
+        0.0
+    }
+
+    /// [`SplitRule::split_gain`] given the node's [`SplitRule::parent_term`] (what the engine
+    /// calls). Overriding it together with `parent_term` is an optimisation only: it must
+    /// return exactly what `split_gain` returns. The default calls `split_gain`.
+    fn split_gain_given(
+        &self,
+        parent_term: f64,
+        parent: NodeStats<'_>,
+        left: NodeStats<'_>,
+        right: NodeStats<'_>,
+    ) -> Option<f64> {
+        let _ = parent_term;
+        self.split_gain(parent, left, right)
+    }
 }
 
 /// Growth limits of one tree.
@@ -503,7 +530,7 @@ pub fn grow_tree<R: SplitRule + ?Sized>(
         scratch_s: Vec::new(),
         scratch_l: Vec::new(),
         newpos: Vec::new(),
-        pool: Vec::new(),
+        pool: HIST_POOL.with(|p| std::mem::take(&mut *p.borrow_mut())),
     };
     let n = samples.len();
     let splittable = n > 0 && (rule.relabel_per_node() || rule.relabel(&b.samples, &mut b.labels));
@@ -512,6 +539,11 @@ pub fn grow_tree<R: SplitRule + ?Sized>(
     } else {
         b.nodes[0] = BNode::Leaf { lo: 0, hi: n };
     }
+    // keep the histogram buffers for the thread's next tree (large buffers would otherwise
+    // be mapped, page-faulted and zeroed again for every tree of a boosted ensemble)
+    let mut pool = std::mem::take(&mut b.pool);
+    pool.truncate(8);
+    HIST_POOL.with(|p| *p.borrow_mut() = pool);
     b.finish(mapper, opts)
 }
 
@@ -576,16 +608,26 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
             if hist.is_none() && sorted.is_none() {
                 sorted = Some(self.sort_keys(w.lo, w.hi));
             }
+            let pt = self.rule.parent_term(NodeStats {
+                count: n,
+                sums: &parent_sums,
+            });
             let mut best: Option<Best> = None;
             for &f in &cands {
                 let cand = match (&hist, &sorted) {
-                    (Some(h), _) => self.scan_hist(h, f, &parent_sums, n, min_child),
+                    (Some(h), _) if k == 2 => {
+                        self.scan_hist_k::<2>(h, f, &parent_sums, pt, n, min_child)
+                    }
+                    (Some(h), _) if k == 1 => {
+                        self.scan_hist_k::<1>(h, f, &parent_sums, pt, n, min_child)
+                    }
+                    (Some(h), _) => self.scan_hist(h, f, &parent_sums, pt, n, min_child),
                     (None, Some(keys)) => {
                         let a = self
                             .allowed
                             .binary_search(&f)
                             .expect("candidate is allowed");
-                        self.sweep(&keys[a * n..(a + 1) * n], f, &parent_sums, min_child)
+                        self.sweep(&keys[a * n..(a + 1) * n], f, &parent_sums, pt, min_child)
                     }
                     (None, None) => None,
                 };
@@ -668,12 +710,13 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
 
     /// A zeroed histogram buffer, reused from finished nodes when possible.
     fn take_buf(&mut self) -> Vec<f64> {
-        match self.pool.pop() {
+        let width = self.total_bins * self.stride;
+        match self.pool.pop().filter(|v| v.len() == width) {
             Some(mut v) => {
                 v.fill(0.0);
                 v
             }
-            None => vec![0.0; self.total_bins * self.stride],
+            None => vec![0.0; width],
         }
     }
 
@@ -722,11 +765,59 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
         hist
     }
 
+    /// [`Builder::scan_hist`] for a fixed number of statistics (no scratch slices).
+    fn scan_hist_k<const K: usize>(
+        &self,
+        hist: &[f64],
+        f: usize,
+        parent: &[f64],
+        pt: f64,
+        n: usize,
+        min_child: usize,
+    ) -> Option<Best> {
+        debug_assert_eq!(self.k, K);
+        let stride = K + 1;
+        let nb = self.offsets[f + 1] - self.offsets[f];
+        let sec = &hist[self.offsets[f] * stride..self.offsets[f + 1] * stride];
+        let mut par = [0.0; K];
+        par.copy_from_slice(parent);
+        let (mut left, mut right) = ([0.0; K], [0.0; K]);
+        let mut nl = 0usize;
+        let mut best: Option<Best> = None;
+        for (b, cell) in sec
+            .chunks_exact(stride)
+            .take(nb.saturating_sub(1))
+            .enumerate()
+        {
+            let c = cell[0] as usize; // exact: counts are small integers
+            if c == 0 {
+                continue;
+            }
+            nl += c;
+            for j in 0..K {
+                left[j] += cell[1 + j];
+            }
+            let nr = n.saturating_sub(nl);
+            if nl < min_child {
+                continue;
+            }
+            if nr < min_child {
+                break;
+            }
+            for j in 0..K {
+                right[j] = par[j] - left[j];
+            }
+            self.consider(&mut best, f, b as u8, pt, &par, n, &left, nl, &right, nr);
+        }
+        best
+    }
+
     fn scan_hist(
         &self,
         hist: &[f64],
         f: usize,
         parent: &[f64],
+        pt: f64,
         n: usize,
         min_child: usize,
     ) -> Option<Best> {
@@ -758,7 +849,7 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
             for ((r, p), l) in right.iter_mut().zip(parent).zip(left.iter()) {
                 *r = p - l;
             }
-            self.consider(&mut best, f, b as u8, parent, n, left, nl, right, nr);
+            self.consider(&mut best, f, b as u8, pt, parent, n, left, nl, right, nr);
         }
         best
     }
@@ -821,7 +912,14 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
     }
 
     /// Best split of feature `f` from the node's sorted keys.
-    fn sweep(&self, keys: &[u64], f: usize, parent: &[f64], min_child: usize) -> Option<Best> {
+    fn sweep(
+        &self,
+        keys: &[u64],
+        f: usize,
+        parent: &[f64],
+        pt: f64,
+        min_child: usize,
+    ) -> Option<Best> {
         let k = self.k;
         let n = keys.len();
         let (mut lb, mut rb) = ([0.0; 8], [0.0; 8]);
@@ -847,7 +945,7 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
             for ((r, p), l) in right.iter_mut().zip(parent).zip(left.iter()) {
                 *r = p - l;
             }
-            self.consider(&mut best, f, bin, parent, n, left, nl, right, nr);
+            self.consider(&mut best, f, bin, pt, parent, n, left, nl, right, nr);
         }
         best
     }
@@ -858,6 +956,7 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
         best: &mut Option<Best>,
         f: usize,
         bin: u8,
+        pt: f64,
         parent: &[f64],
         n: usize,
         left: &[f64],
@@ -865,7 +964,8 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
         right: &[f64],
         nr: usize,
     ) {
-        let g = self.rule.split_gain(
+        let g = self.rule.split_gain_given(
+            pt,
             NodeStats {
                 count: n,
                 sums: parent,
@@ -1088,6 +1188,27 @@ impl SplitRule for RegressionRule<'_> {
         }
         let q = |s: NodeStats<'_>| s.sums[1] * s.sums[1] / s.sums[0];
         let parent = if p.sums[0] > eps { q(p) } else { 0.0 };
+        Some(q(l) + q(r) - parent)
+    }
+    fn parent_term(&self, p: NodeStats<'_>) -> f64 {
+        if p.sums[0] > 1e-12 {
+            p.sums[1] * p.sums[1] / p.sums[0]
+        } else {
+            0.0
+        }
+    }
+    fn split_gain_given(
+        &self,
+        parent: f64,
+        _p: NodeStats<'_>,
+        l: NodeStats<'_>,
+        r: NodeStats<'_>,
+    ) -> Option<f64> {
+        let eps = 1e-12;
+        if l.sums[0] <= eps || r.sums[0] <= eps {
+            return None;
+        }
+        let q = |s: NodeStats<'_>| s.sums[1] * s.sums[1] / s.sums[0];
         Some(q(l) + q(r) - parent)
     }
     fn leaf_value(&self, samples: &[u32]) -> f64 {
