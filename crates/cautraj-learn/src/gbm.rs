@@ -291,6 +291,7 @@ impl GradientBoosting {
             min_gain: p.gamma,
         };
         let mut trees: Vec<Tree> = Vec::with_capacity(p.n_trees);
+        let mut mark = vec![false; n];
         let mut valid_loss = Vec::new();
         let mut best = (f64::INFINITY, 0usize);
         for m in 0..p.n_trees {
@@ -302,8 +303,17 @@ impl GradientBoosting {
             }
             let sample: Vec<u32> = if p.subsample < 1.0 {
                 let k = ((p.subsample * rows.len() as f64).round() as usize).max(1);
-                let mut s = rng.choose(&rows, k);
-                s.sort_unstable();
+                // the drawn rows in increasing order (what sorting them gives, in O(n))
+                let drawn = rng.choose(&rows, k);
+                for &i in &drawn {
+                    mark[i as usize] = true;
+                }
+                let mut s = Vec::with_capacity(k);
+                for &i in &rows {
+                    if std::mem::take(&mut mark[i as usize]) {
+                        s.push(i);
+                    }
+                }
                 s
             } else {
                 rows.clone()

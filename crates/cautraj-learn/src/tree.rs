@@ -789,11 +789,10 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
             .take(nb.saturating_sub(1))
             .enumerate()
         {
-            let c = cell[0] as usize; // exact: counts are small integers
-            if c == 0 {
-                continue;
-            }
-            nl += c;
+            // no branch on empty bins (frequent and unpredictable in small nodes): an empty
+            // bin adds exact zeros and repeats the previous candidate, whose equal gain never
+            // replaces the best (strict comparison)
+            nl += cell[0] as usize; // exact: counts are small integers
             for j in 0..K {
                 left[j] += cell[1 + j];
             }
