@@ -124,8 +124,19 @@ impl SplitRule for MomentRule<'_> {
         true
     }
     fn split_gain(&self, p: NodeStats<'_>, l: NodeStats<'_>, r: NodeStats<'_>) -> Option<f64> {
+        self.split_gain_given(self.parent_term(p), p, l, r)
+    }
+    fn parent_term(&self, p: NodeStats<'_>) -> f64 {
+        p.sums[0] * p.sums[0] / p.count as f64
+    }
+    fn split_gain_given(
+        &self,
+        parent: f64,
+        _p: NodeStats<'_>,
+        l: NodeStats<'_>,
+        r: NodeStats<'_>,
+    ) -> Option<f64> {
         let sq = |s: NodeStats<'_>| s.sums[0] * s.sums[0] / s.count as f64;
-        let parent = sq(p);
         // a relative tolerance keeps rounding noise from making splits of a flat moment
         Some(sq(l) + sq(r) - parent - 1e-14 * parent.abs())
     }
