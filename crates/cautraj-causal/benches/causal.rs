@@ -1,8 +1,13 @@
 //! Hot paths of issue 6: one forest DML fit (nuisances + tuned forest + intervals) at 880
-//! and 10 000 rows, one treatment's full analysis on the benchmark table.
+//! and 10 000 rows, the causal forest alone (fixed settings, fit + out-of-bag intervals) at
+//! 10 000 rows, one treatment's full analysis on the benchmark table.
 //! `cargo bench -p cautraj-causal -- --warm-up-time 1 --measurement-time 3`
+//!
+//! The whole eight-treatment analysis (≈ 10 s) is timed by `examples/timing.rs` instead.
 
 use cautraj_causal::analysis::NuisanceConfig;
+use cautraj_causal::dml::{RegressorNuisance, Ridge, residualise};
+use cautraj_causal::forest::{CausalForest, ForestConfig};
 use cautraj_causal::{CausalConfig, DmlEstimator, analyse, synthetic};
 use cautraj_core::EffectEstimator;
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -26,6 +31,31 @@ fn forest_dml(c: &mut Criterion) {
     g.finish();
 }
 
+fn causal_forest(c: &mut Criterion) {
+    let (p, _) = synthetic::partially_linear(10_000, 10, 1);
+    let mut cols: Vec<Vec<f64>> = vec![p.x.column(0)];
+    cols.extend((0..p.w.ncols()).map(|j| p.w.column(j)));
+    let refs: Vec<&[f64]> = cols.iter().map(|c| c.as_slice()).collect();
+    let feats = cautraj_core::Mat::from_columns(&refs).unwrap();
+    let ridge = RegressorNuisance(Ridge { lambda: 1.0 }, "ridge");
+    let res = residualise(&p.y, &p.t, feats.as_ref(), &ridge, &ridge, 5, 1).unwrap();
+    let mut g = c.benchmark_group("causal_forest");
+    g.sample_size(10);
+    for min_leaf in [5usize, 100] {
+        let cfg = ForestConfig {
+            min_leaf,
+            ..ForestConfig::default()
+        };
+        g.bench_function(format!("n10000_leaf{min_leaf}_fit_oob"), |b| {
+            b.iter(|| {
+                let f = CausalForest::fit(p.x.as_ref(), &res.y_res, &res.t_res, &cfg, 1).unwrap();
+                f.predict_oob(p.x.as_ref()).unwrap()
+            })
+        });
+    }
+    g.finish();
+}
+
 fn one_treatment(c: &mut Criterion) {
     let table = common::read_table(&common::fixture("benchmark_n880.csv"));
     let cfg = CausalConfig::default();
@@ -37,5 +67,5 @@ fn one_treatment(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, forest_dml, one_treatment);
+criterion_group!(benches, forest_dml, causal_forest, one_treatment);
 criterion_main!(benches);
