@@ -249,8 +249,12 @@ pub fn residualise(
         });
     }
     let folds = fold_assignment(n, k, seed);
-    let y_hat = cross_fit(outcome, features, y, &folds, k)?;
-    let t_hat = cross_fit(treatment, features, t, &folds, k)?;
+    // the two nuisances are independent: their 2K fits share the thread pool
+    let (y_hat, t_hat) = rayon::join(
+        || cross_fit(outcome, features, y, &folds, k),
+        || cross_fit(treatment, features, t, &folds, k),
+    );
+    let (y_hat, t_hat) = (y_hat?, t_hat?);
     Ok(Residuals {
         y_res: y.iter().zip(&y_hat).map(|(a, b)| a - b).collect(),
         t_res: t.iter().zip(&t_hat).map(|(a, b)| a - b).collect(),

@@ -26,7 +26,7 @@
 use cautraj_core::MatRef;
 use cautraj_learn::binning::{BinMapper, BinnedMatrix, MAX_BINS};
 use cautraj_learn::rng::SplitMix64;
-use cautraj_learn::tree::{GrowOptions, NodeStats, SplitRule, Tree, TreeParams, grow_tree};
+use cautraj_learn::tree::{GrowOptions, Node, NodeStats, SplitRule, Tree, TreeParams, grow_tree};
 use rand::RngExt;
 use rand::seq::SliceRandom;
 use rayon::prelude::*;
@@ -82,10 +82,60 @@ struct CausalTree {
     tree: Tree,
     /// Per leaf of `tree`: (mean T̃ỹ, mean T̃²).
     moments: Vec<(f64, f64)>,
+    /// With a single effect modifier the leaves are intervals of x: the sorted split
+    /// thresholds and the moments of each interval (`cuts.len() + 1` of them), so a row is
+    /// located by a binary search over a contiguous array instead of a walk down the tree.
+    cuts: Vec<f64>,
+    interval_moments: Vec<(f64, f64)>,
 }
 
 impl CausalTree {
+    fn new(tree: Tree, moments: Vec<(f64, f64)>, one_feature: bool) -> Self {
+        /// In-order walk: leaves left to right, a node's threshold between its subtrees.
+        fn walk(tree: &Tree, i: usize, cuts: &mut Vec<f64>, leaves: &mut Vec<usize>) {
+            match &tree.nodes()[i] {
+                Node::Leaf { leaf } => leaves.push(*leaf as usize),
+                Node::Split {
+                    threshold,
+                    left,
+                    right,
+                    ..
+                } => {
+                    walk(tree, *left as usize, cuts, leaves);
+                    cuts.push(*threshold);
+                    walk(tree, *right as usize, cuts, leaves);
+                }
+            }
+        }
+        let (mut cuts, mut leaves) = (Vec::new(), Vec::new());
+        if one_feature {
+            walk(&tree, tree.root(), &mut cuts, &mut leaves);
+        }
+        // thresholds of a one-feature tree increase left to right; anything else keeps the walk
+        let intervals = one_feature && cuts.windows(2).all(|w| w[0] < w[1]);
+        let interval_moments = if intervals {
+            leaves.iter().map(|&l| moments[l]).collect()
+        } else {
+            cuts.clear();
+            Vec::new()
+        };
+        Self {
+            tree,
+            moments,
+            cuts,
+            interval_moments,
+        }
+    }
     fn leaf(&self, x: &[f64]) -> (f64, f64) {
+        if !self.interval_moments.is_empty() {
+            let v = x[0];
+            let k = if v.is_nan() {
+                self.cuts.len()
+            } else {
+                self.cuts.partition_point(|&c| c < v)
+            };
+            return self.interval_moments[k];
+        }
         self.moments[self.tree.leaf_of(x)]
     }
 }
@@ -465,10 +515,11 @@ impl Grower<'_> {
         let moments = (0..tree.n_leaves())
             .map(|l| leaf_moments(self.rule, tree.leaf_samples(l)))
             .collect();
-        CausalTree {
-            tree: tree.without_leaf_samples(),
+        CausalTree::new(
+            tree.without_leaf_samples(),
             moments,
-        }
+            self.data.n_features() == 1,
+        )
     }
 }
 
