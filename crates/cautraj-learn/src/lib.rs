@@ -18,7 +18,8 @@
 //!   ([`config`]).
 //!
 //! The causal forest itself lives in `cautraj-causal`: it implements a [`tree::SplitRule`]
-//! and uses [`forest::Forest::weights`].
+//! (the residual moment, relabelled per node) and grows its honest trees with
+//! [`tree::grow_tree`], keeping its own grf-style little-bag sampling and variance.
 //!
 //! What this crate must not do: read or write files, know about lane changes or stage
 //! variables, or panic / return NaN on bad input (non-finite input is a
