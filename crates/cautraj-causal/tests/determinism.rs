@@ -1,0 +1,39 @@
+//! The analysis runs treatments, folds, refits and trees in parallel; every random draw is
+//! seeded by its task index and results are gathered in a fixed order, so the output must
+//! not depend on the number of threads.
+
+mod common;
+
+use cautraj_causal::analysis::NuisanceConfig;
+use cautraj_causal::{CausalConfig, analyse};
+
+#[test]
+fn analysis_is_identical_on_one_and_two_threads() {
+    let table = common::read_table(&common::fixture("benchmark_n880.csv"));
+    let mut cfg = CausalConfig::default();
+    // small but complete: gradient-boosted nuisances, tuned forest, placebo refits
+    cfg.nuisance = match cfg.nuisance {
+        NuisanceConfig::Gbm(p) => {
+            NuisanceConfig::Gbm(cautraj_learn::GbmParams { n_trees: 20, ..p })
+        }
+        other => other,
+    };
+    cfg.dml.forest.n_trees = 40;
+    cfg.dml.tune.n_trees = 10;
+    cfg.dml.tune.min_leaf = vec![10, 50];
+    cfg.dml.tune.sample_fraction = vec![0.35];
+    cfg.gps.bootstrap = 10;
+    cfg.refute.placebo = 4;
+    cfg.refute.placebo_trees = 10;
+    let treatments = ["lc_vx2", "fo_vy2", "bt_vy2"];
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("thread pool");
+        pool.install(|| analyse(&table, &treatments, &cfg).expect("analysis"))
+    };
+    let (one, two) = (run(1), run(2));
+    assert_eq!(one.to_json().unwrap(), two.to_json().unwrap());
+    assert_eq!(one.cate_table(false), two.cate_table(false));
+}
