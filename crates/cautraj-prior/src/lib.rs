@@ -35,6 +35,6 @@ pub use evaluate::{
 };
 pub use figures::{example_case, write_boxplots, write_figures, write_overlay};
 pub use prior::{
-    PRIOR_TREATMENTS, PriorConfig, PriorWeights, RmseRow, RmseTable, SvWeights, features_matrix,
-    train_prior, train_test_split,
+    PRIOR_MAX_BINS, PRIOR_TREATMENTS, PriorConfig, PriorWeights, RmseRow, RmseTable, SvWeights,
+    features_matrix, prior_model, train_prior, train_test_split,
 };

@@ -135,7 +135,10 @@ fn simulate_data(
         long: 0.5,
         lat: 0.1,
     };
-    let batch = rayon::current_num_threads().max(1) as u32;
+    // two recordings at a time (each one's re-runs are parallel inside): a fixed batch keeps
+    // the set of simulated recordings, and so the report, the same on any number of cores,
+    // and bounds memory (a sized second batch was tried: no faster, twice the memory)
+    let batch = 2u32;
     let pb = progress(target as u64, "simulating", a.quiet);
     let mut ex = Extraction::default();
     let mut truth = HashMap::new();
@@ -148,8 +151,8 @@ fn simulate_data(
                 ex.lane_changes.len()
             );
         }
-        let ids: Vec<u32> = (next..next + batch).collect();
-        next += batch;
+        let ids: Vec<u32> = (next..(next + batch).min(401)).collect();
+        next += ids.len() as u32;
         let parts = ids
             .par_iter()
             .map(|&id| {
@@ -160,6 +163,7 @@ fn simulate_data(
                 let rec = read_recording(&HighdFiles::in_dir(dir, id))?;
                 let e = extract_recording(&rec, &ecfg);
                 let (keys, eff) = recording_truth(&sim, &treatments, deltas, &ecfg, risk);
+                pb.inc(e.lane_changes.len() as u64);
                 Ok::<_, anyhow::Error>((e, keys, eff))
             })
             .collect::<Result<Vec<_>>>()?;
@@ -175,7 +179,6 @@ fn simulate_data(
                 }
             }
         }
-        pb.set_position(ex.lane_changes.len().min(target) as u64);
     }
     pb.finish_and_clear();
     Ok(Data {
@@ -407,6 +410,11 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
     };
     let sp = spinner("prior", "regressors: split + 5-fold RMSE table", a.quiet);
     let (mut prior, rmse) = train_prior(&table, &cate_raw, &pcfg)?;
+    timings.push((
+        "prior: regressors (75/25 + 5-fold RMSE table, saved models)",
+        t0.elapsed().as_secs_f64(),
+    ));
+    let t0 = Instant::now();
     sp.set_message("gain search (α0, β0) on the validation split");
     let eval_cfg = EvalConfig::default();
     let grid = GainGrid {
@@ -420,7 +428,7 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
         std::io::Write::write_all(f, &json).map_err(|e| e.to_string())
     })?;
     timings.push((
-        "prior weights (regressors, gain search)",
+        "prior: gain search (α0, β0 grid on the validation split)",
         t0.elapsed().as_secs_f64(),
     ));
     let t0 = Instant::now();
