@@ -25,6 +25,22 @@ use crate::refute::{
     gps_placebo, subset_rows, summarise_placebo, summarise_refit, with_random_column,
 };
 
+/// Out-of-fold R² of the treatment nuisance above which the analysis warns of weak
+/// identification (less than 1 % of the treatment's variance left after adjustment).
+pub const WEAK_IDENTIFICATION_R2: f64 = 0.99;
+
+/// The weak-identification warning for a treatment whose nuisance E[T | X, W] has
+/// out-of-fold R² `r2_t` (`None` at or below [`WEAK_IDENTIFICATION_R2`]).
+pub fn weak_identification(treatment: &str, r2_t: f64) -> Option<String> {
+    (r2_t > WEAK_IDENTIFICATION_R2).then(|| {
+        format!(
+            "{treatment}: the adjustment set explains {:.1} % of the treatment's variance (out-of-fold R² {r2_t:.4}); the effect is identified by the remaining {:.1} % only and may be biased or noisy (weak overlap)",
+            100.0 * r2_t,
+            100.0 * (1.0 - r2_t)
+        )
+    })
+}
+
 /// Nuisance learner of E[y | X, W] and E[T | X, W].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
@@ -549,6 +565,10 @@ pub fn analyse_with_progress(
                 }
             ));
         }
+        // weak identification: the adjustment set predicts T almost exactly, so the effect
+        // rests on the little variation left in T̃ = T − E[T | X, W] (poor overlap)
+        let r2_t = r2(&t, &res.t_res);
+        warnings.extend(weak_identification(tname, r2_t));
         for (what, p) in [("GPS", &gps_placebo_perm), ("DML", &dml_placebo_perm)] {
             if let Some(p) = p
                 && p.real_inside
@@ -588,7 +608,7 @@ pub fn analyse_with_progress(
                 tuning: fit.tuning.clone(),
                 r_loss: fit.r_loss,
                 r2_outcome: r2(&y, &res.y_res),
-                r2_treatment: r2(&t, &res.t_res),
+                r2_treatment: r2_t,
                 cate: CateSummary::of(&fit.theta, &fit.lower, &fit.upper),
                 placebo: dml_placebo_perm,
                 placebo_noise: dml_placebo_noise,
@@ -777,6 +797,18 @@ mod tests {
             ..p.clone()
         };
         assert_eq!(dml.estimate(&empty), Err(EstimateError::Empty));
+    }
+
+    #[test]
+    fn weak_identification_is_flagged_above_the_threshold_only() {
+        assert_eq!(weak_identification("bt_vx2", 0.95), None);
+        assert_eq!(weak_identification("bt_vx2", WEAK_IDENTIFICATION_R2), None);
+        let w = weak_identification("bt_vx2", 0.998).unwrap();
+        assert!(
+            w.starts_with("bt_vx2: ") && w.contains("99.8 %") && w.contains("0.2 %"),
+            "{w}"
+        );
+        assert_eq!(weak_identification("x", f64::NAN), None);
     }
 
     #[test]

@@ -622,6 +622,7 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
             num(truth_raw, 4),
             num(pl(&te.gps.placebo), 3),
             num(pl(&te.dml.placebo), 3),
+            num(te.dml.r2_treatment, 3),
         ]);
         cate_rows.push(vec![
             format!("`{tname}`"),
@@ -643,9 +644,11 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
             "true raw",
             "GPS placebo p",
             "DML placebo p",
+            "R² of T given X, W",
         ],
         rows,
     );
+    r.p("The last column is the out-of-fold R² of the treatment nuisance E[T | X, W]: the share of the treatment's variance that the adjustment set explains. DML identifies the effect from the rest; near 1 (stage-2 speeds are almost fixed by the stage-1 speeds) the estimate rests on little variation and can be biased or noisy (weak overlap).");
     if truth_cols.is_none() {
         r.p("No true effects: the data are not simulated.");
     }
