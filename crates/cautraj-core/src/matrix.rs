@@ -1,6 +1,6 @@
 //! A minimal row-major `f64` matrix for exchanging feature tables between crates.
 //!
-//! Deliberately tiny: crates that do linear algebra convert to faer or nalgebra at their
+//! Deliberately tiny: crates that do linear algebra convert to nalgebra at their
 //! boundary (`MatRef::as_slice` is contiguous row-major, so that is a zero-copy view).
 
 use serde::{Deserialize, Serialize};
