@@ -80,6 +80,8 @@ pub fn box_plot(title: &str, ylabel: &str, groups: &[BoxGroup], series: &[&str])
             .iter()
             .flat_map(|g| g.samples.iter().flatten().copied().chain(g.marker));
         let (y0, y1) = range(vals);
+        // headroom above the data for the legend (upper right), so it never hides a box
+        let y1 = y1 + 0.3 * (y1 - y0);
         let n = groups.len() as f64;
         let labels: Vec<String> = groups.iter().map(|g| g.label.clone()).collect();
         let mut chart = ChartBuilder::on(&root)
@@ -156,6 +158,7 @@ pub fn box_plot(title: &str, ylabel: &str, groups: &[BoxGroup], series: &[&str])
         }
         chart
             .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .draw()?;
