@@ -1,9 +1,11 @@
 //! Interventions: re-run a logged lane change from a snapshot with one stage-2 variable
 //! shifted, everything upstream identical (same state, same per-vehicle random streams).
 //!
-//! The snapshot is the exact simulator state 4 s before the stage-2 start (`t_s`, the
-//! logged `detected_start_frame`, falling back to `start_frame`); the re-run repeats the
-//! baseline bit for bit until `t_s` and applies the shift from `t_s` on:
+//! The output window starts 4 s before the stage-2 start (`t_s`, the logged
+//! `detected_start_frame`, falling back to `start_frame`). Until `t_s` a re-run would repeat
+//! the baseline bit for bit, so the window's rows before `t_s` are copied from the baseline
+//! and the simulation restarts from the exact simulator state just before `t_s`, applying
+//! the shift from `t_s` on:
 //! - `LongSpeed(role)`: the role's speed and its IDM desired speed are offset by δ (m/s);
 //! - `LatSpeed(Lc)`: the mean lateral speed of the running lane change is changed by δ
 //!   toward the target lane by scaling the rate of its lateral profile (its duration);
@@ -176,9 +178,9 @@ impl Plan {
     }
 }
 
-/// Re-runs `plan` from `w`, the world just before `from` (`plan.window_start`, or
-/// [`Plan::first_changed_frame`]: then the rows before it are copied from the baseline,
-/// which the re-run would repeat bit for bit).
+/// Re-runs `plan` from `w`, the world just before `plan.window_start` or, cheaper, just
+/// before [`Plan::first_changed_frame`]; in that case the window's rows before that frame
+/// are copied from the baseline, which a re-run repeats bit for bit (tested).
 fn rerun(
     mut w: World,
     plan: &Plan,
