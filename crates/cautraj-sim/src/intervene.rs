@@ -162,8 +162,23 @@ fn plan(
     })
 }
 
-fn id_map(baseline: &SimOutput) -> HashMap<u32, u32> {
-    baseline.tracks.iter().map(|t| (t.index, t.id)).collect()
+/// The baseline's id maps, built once per batch of re-runs.
+struct Ids {
+    /// Internal vehicle index → highD id.
+    highd: HashMap<u32, u32>,
+    /// highD id → internal id (`index + 1`, as in unmapped rows).
+    internal: HashMap<u32, u32>,
+}
+
+fn id_map(baseline: &SimOutput) -> Ids {
+    Ids {
+        highd: baseline.tracks.iter().map(|t| (t.index, t.id)).collect(),
+        internal: baseline
+            .tracks
+            .iter()
+            .map(|t| (t.id, t.index + 1))
+            .collect(),
+    }
 }
 
 impl Plan {
@@ -185,18 +200,18 @@ fn rerun(
     mut w: World,
     plan: &Plan,
     baseline: &SimOutput,
-    ids: &HashMap<u32, u32>,
+    ids: &Ids,
     every: u32,
 ) -> Result<SimOutput, SimError> {
     let mut rec = Recorder::new(plan.window_start, plan.horizon).every(every);
     if w.frame + 1 > plan.window_start {
-        rec.prefill(baseline, w.frame);
+        rec.prefill(baseline, w.frame, &ids.internal);
     }
     while w.frame < plan.horizon {
         w.step(&plan.actions)?;
         rec.record(&w);
     }
-    Ok(finalize(&w, rec, baseline.rec_id, Some(ids)))
+    Ok(finalize(&w, rec, baseline.rec_id, Some(&ids.highd)))
 }
 
 /// Runs the baseline's simulation up to the state just before `frame`.

@@ -677,12 +677,8 @@ impl Recorder {
     /// recorder keeps) as if they had been recorded here, neighbour ids turned back into
     /// internal ones. An intervened re-run is bit-identical to its baseline before the
     /// intervention, so it only has to simulate from there on.
-    pub fn prefill(&mut self, baseline: &SimOutput, until: i64) {
-        let internal: HashMap<u32, u32> = baseline
-            .tracks
-            .iter()
-            .map(|t| (t.id, t.index + 1))
-            .collect();
+    /// `internal` maps the baseline's highD ids to internal ids (`index + 1`).
+    pub fn prefill(&mut self, baseline: &SimOutput, until: i64, internal: &HashMap<u32, u32>) {
         let from = self.from.max(1);
         for t in &baseline.tracks {
             if (t.final_frame() as i64) < from || (t.initial_frame() as i64) > until {
