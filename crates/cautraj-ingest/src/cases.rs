@@ -66,9 +66,9 @@ fn read_parquet(path: &Path) -> Result<DataFrame, IngestError> {
 }
 
 /// Typed column access that names the file and column on every defect.
-struct Cols<'a> {
-    path: &'a Path,
-    df: &'a DataFrame,
+pub(crate) struct Cols<'a> {
+    pub path: &'a Path,
+    pub df: &'a DataFrame,
 }
 
 impl Cols<'_> {
@@ -80,7 +80,8 @@ impl Cols<'_> {
                 column: name.to_string(),
             })
     }
-    fn f64s(&self, name: &str) -> Result<Vec<f64>, IngestError> {
+    /// A numeric column as finite `f64`s (row and column named on a missing or non-finite value).
+    pub fn f64s(&self, name: &str) -> Result<Vec<f64>, IngestError> {
         let c = self
             .col(name)?
             .cast(&DataType::Float64)

@@ -128,27 +128,7 @@ pub fn read_table(path: &Path) -> Result<FeatureTable, IngestError> {
         if id_cols.contains(&name) || !c.dtype().is_primitive_numeric() {
             continue;
         }
-        let f = c
-            .cast(&DataType::Float64)
-            .map_err(|e| IngestError::file(path, e.to_string()))?;
-        let ca = f
-            .f64()
-            .map_err(|e| IngestError::file(path, e.to_string()))?;
-        let mut v = Vec::with_capacity(ca.len());
-        for (row, x) in ca.iter().enumerate() {
-            match x {
-                Some(x) if x.is_finite() => v.push(x),
-                Some(_) => {
-                    return Err(IngestError::cell(
-                        path,
-                        row + 1,
-                        name,
-                        "not a finite number",
-                    ));
-                }
-                None => return Err(IngestError::cell(path, row + 1, name, "missing value")),
-            }
-        }
+        let v = crate::cases::Cols { path, df: &df }.f64s(name)?;
         t.push_column(name, v)
             .map_err(|e| IngestError::file(path, e.to_string()))?;
     }
