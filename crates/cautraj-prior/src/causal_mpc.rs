@@ -269,6 +269,14 @@ mod tests {
         // the hook with zero weights adds nothing either (weights are skipped by `add`)
         let costs = c.stage_costs(&s, 1.35, 0.0, &[0.0, 0.0, 25.0, 0.0], 5, 0.2);
         assert!(costs.iter().all(|e| *e == ExtraStateCost::default()));
+        // and planning through the hook path (installed, not short-cut) gives the same plan
+        let half = 0.5 * c.baseline.mpc_config(&s).unwrap().wheelbase;
+        let mut hook = |_k: usize, t: f64, st: &State, h: usize, dt: f64| {
+            c.stage_costs(&s, half, t, st, h, dt)
+        };
+        let hooked = c.baseline.plan_with_extra(&s, Some(&mut hook)).unwrap();
+        assert_eq!(hooked.plan, base.plan);
+        assert_eq!(hooked.rows, base.rows);
     }
 
     #[test]

@@ -17,7 +17,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use statrs::distribution::{Binomial, ContinuousCDF, DiscreteCDF, StudentsT};
 
-use crate::causal_mpc::{CausalConfig, CausalMpc};
+use crate::causal_mpc::{CausalConfig, CausalMpc, TargetMode};
 use crate::error::PriorError;
 use crate::prior::{PriorWeights, SvWeights, train_test_split};
 
@@ -593,14 +593,18 @@ fn case_weights(
     }
 }
 
+/// One case planned with the baseline once and the causal-prior planner once per entry of
+/// `causal` (e.g. one per [`TargetMode`]); one [`CaseResult`] per entry. With all-zero
+/// weights the causal planner is the baseline exactly ([`CausalMpc::plan_detailed`]), so
+/// its result is copied instead of planned again.
 fn eval_case(
     index: usize,
     lc: &LaneChange,
     weights: CaseWeights,
-    causal: &CausalMpc,
+    causal: &[CausalMpc],
     risk: &dyn InteractionRisk,
     keep: bool,
-) -> CaseResult {
+) -> Vec<CaseResult> {
     let start = Instant::now();
     let mut r = CaseResult {
         index,
@@ -614,18 +618,19 @@ fn eval_case(
         errors: Vec::new(),
         traces: None,
     };
+    let all = |r: CaseResult| vec![r; causal.len()];
     let w = match weights {
         Ok(w) => w,
         Err(e) => {
             r.errors.push(e);
-            return r;
+            return all(r);
         }
     };
     let window = match scenario_from_case(lc) {
         Ok(w) => w,
         Err(e) => {
             r.errors.push(e.to_string());
-            return r;
+            return all(r);
         }
     };
     let human = human_trace(&window.human);
@@ -634,7 +639,10 @@ fn eval_case(
         human: human.clone(),
         ..Default::default()
     };
-    match causal.baseline.plan_detailed(&window.scenario) {
+    let Some(first) = causal.first() else {
+        return Vec::new();
+    };
+    match first.baseline.plan_detailed(&window.scenario) {
         Ok(o) => {
             let t = plan_trace(&o.plan);
             r.baseline = Some(metrics(&t, &human, &window, risk, o.plan.fallbacks));
@@ -642,27 +650,41 @@ fn eval_case(
         }
         Err(e) => r.errors.push(format!("baseline: {e}")),
     }
-    if let Some((theta, w)) = w {
-        r.theta = Some(theta);
-        r.weights = Some(w);
-        let planner = CausalMpc {
-            weights: w,
-            ..causal.clone()
-        };
-        match planner.plan_detailed(&window.scenario) {
-            Ok(o) => {
-                let t = plan_trace(&o.plan);
-                r.causal = Some(metrics(&t, &human, &window, risk, o.plan.fallbacks));
-                traces.causal = t;
+    let baseline_ms = start.elapsed().as_secs_f64() * 1e3;
+    causal
+        .iter()
+        .map(|planner| {
+            let start = Instant::now();
+            let mut r = r.clone();
+            let mut traces = traces.clone();
+            if let Some((theta, w)) = w {
+                r.theta = Some(theta);
+                r.weights = Some(w);
+                if w.is_zero() && r.baseline.is_some() {
+                    r.causal = r.baseline.clone();
+                    traces.causal = traces.baseline.clone();
+                } else {
+                    let planner = CausalMpc {
+                        weights: w,
+                        ..planner.clone()
+                    };
+                    match planner.plan_detailed(&window.scenario) {
+                        Ok(o) => {
+                            let t = plan_trace(&o.plan);
+                            r.causal = Some(metrics(&t, &human, &window, risk, o.plan.fallbacks));
+                            traces.causal = t;
+                        }
+                        Err(e) => r.errors.push(format!("causal: {e}")),
+                    }
+                }
             }
-            Err(e) => r.errors.push(format!("causal: {e}")),
-        }
-    }
-    if keep {
-        r.traces = Some(traces);
-    }
-    r.plan_ms = start.elapsed().as_secs_f64() * 1e3;
-    r
+            if keep {
+                r.traces = Some(traces);
+            }
+            r.plan_ms = baseline_ms + start.elapsed().as_secs_f64() * 1e3;
+            r
+        })
+        .collect()
 }
 
 /// Plans every case with the baseline and (with a prior, or `cfg.uniform_gains`) the
@@ -687,23 +709,79 @@ pub fn evaluate_with_progress(
     cfg: &EvalConfig,
     on_case: &(dyn Fn() + Sync),
 ) -> Result<Evaluation, PriorError> {
+    let mut v = evaluate_targets(cases, prior, table, cfg, &[cfg.causal.target], on_case)?;
+    Ok(v.remove(0))
+}
+
+/// [`evaluate_with_progress`] for several causal targets at once: the baseline is planned
+/// once per case and shared by the evaluations (identical to separate calls with
+/// `cfg.causal.target` set to each target, at about half the cost for two targets). One
+/// [`Evaluation`] per entry of `targets`, in order; each one's `seconds` is the wall time
+/// of the joint run. `on_case` is called once per case.
+pub fn evaluate_targets(
+    cases: &[LaneChange],
+    prior: Option<&PriorWeights>,
+    table: &FeatureTable,
+    cfg: &EvalConfig,
+    targets: &[TargetMode],
+    on_case: &(dyn Fn() + Sync),
+) -> Result<Vec<Evaluation>, PriorError> {
+    if targets.is_empty() {
+        return Err(PriorError::Config("no causal target to evaluate".into()));
+    }
     let start = Instant::now();
-    let causal = CausalMpc::new(cfg.causal.clone(), SvWeights::zero())?;
+    let planners = targets
+        .iter()
+        .map(|&target| {
+            let mut c = cfg.causal.clone();
+            c.target = target;
+            CausalMpc::new(c, SvWeights::zero())
+        })
+        .collect::<Result<Vec<_>, _>>()?;
     let risk = InteractionStrength::default();
     let weights = case_weights(cases, prior, table, cfg)?;
     let causal_run = prior.is_some() || cfg.uniform_gains.is_some();
-    let results: Vec<CaseResult> = cases
+    let per_case: Vec<Vec<CaseResult>> = cases
         .par_iter()
         .zip(weights.into_par_iter())
         .enumerate()
         .map(|(i, (lc, w))| {
-            let r = eval_case(i, lc, w, &causal, &risk, cfg.keep_traces);
+            let r = eval_case(i, lc, w, &planners, &risk, cfg.keep_traces);
             on_case();
             r
         })
         .collect();
+    let (alpha0, beta0) = match (prior, cfg.uniform_gains) {
+        (Some(p), _) => (Some(p.alpha0), Some(p.beta0)),
+        (None, Some((a, b))) => (Some(a), Some(b)),
+        _ => (None, None),
+    };
+    let seconds = start.elapsed().as_secs_f64();
+    Ok(targets
+        .iter()
+        .enumerate()
+        .map(|(k, &target)| {
+            let results: Vec<CaseResult> = per_case.iter().map(|v| v[k].clone()).collect();
+            let failures = count_failures(&results, causal_run);
+            let summary = summarise(&results, causal_run);
+            Evaluation {
+                n_cases: cases.len(),
+                causal_run,
+                target,
+                alpha0,
+                beta0,
+                failures,
+                summary,
+                cases: results,
+                seconds,
+            }
+        })
+        .collect())
+}
+
+fn count_failures(results: &[CaseResult], causal_run: bool) -> Failures {
     let mut failures = Failures::default();
-    for r in &results {
+    for r in results {
         if r.human.is_none() {
             failures.invalid_case += 1;
             continue;
@@ -721,23 +799,7 @@ pub fn evaluate_with_progress(
             }
         }
     }
-    let summary = summarise(&results, causal_run);
-    let (alpha0, beta0) = match (prior, cfg.uniform_gains) {
-        (Some(p), _) => (Some(p.alpha0), Some(p.beta0)),
-        (None, Some((a, b))) => (Some(a), Some(b)),
-        _ => (None, None),
-    };
-    Ok(Evaluation {
-        n_cases: cases.len(),
-        causal_run,
-        target: cfg.causal.target,
-        alpha0,
-        beta0,
-        failures,
-        summary,
-        cases: results,
-        seconds: start.elapsed().as_secs_f64(),
-    })
+    failures
 }
 
 /// Grid of the eq. 41 gains searched by [`tune_gains`].

@@ -30,8 +30,8 @@ pub use causal_mpc::{CausalConfig, CausalMpc, TargetMode, role_slot, target_posi
 pub use error::PriorError;
 pub use evaluate::{
     CaseResult, CaseTraces, CaseWindow, EvalConfig, Evaluation, Failures, GainGrid, GainSearch,
-    MetricSummary, TraceRow, TrajMetrics, evaluate, evaluate_with_progress, match_rows,
-    paired_tests, scenario_from_case, tune_gains,
+    MetricSummary, TraceRow, TrajMetrics, evaluate, evaluate_targets, evaluate_with_progress,
+    match_rows, paired_tests, scenario_from_case, tune_gains,
 };
 pub use figures::{example_case, write_boxplots, write_figures, write_overlay};
 pub use prior::{

@@ -9,8 +9,8 @@ use cautraj_core::{FeatureTable, LaneChange};
 use cautraj_ingest::{ExtractConfig, extract_recording, feature_table};
 use cautraj_learn::{GbmParams, ModelConfig};
 use cautraj_prior::{
-    EvalConfig, Evaluation, GainGrid, PriorConfig, PriorWeights, evaluate, train_prior, tune_gains,
-    write_figures,
+    EvalConfig, Evaluation, GainGrid, PriorConfig, PriorWeights, TargetMode, evaluate,
+    evaluate_targets, train_prior, tune_gains, write_figures,
 };
 use cautraj_risk::InteractionStrength;
 use cautraj_sim::{SimConfig, simulate_recording, to_recording};
@@ -205,4 +205,43 @@ fn grid_search_reports_the_deviation_surface_with_the_baseline_at_zero() {
     );
     assert_eq!((prior.alpha0, prior.beta0), (search.alpha0, search.beta0));
     assert_eq!(prior.tuning.as_ref(), Some(&search));
+}
+
+/// Several targets in one run share the baseline plans and give exactly what separate
+/// runs give (plan times and wall seconds aside).
+#[test]
+fn joint_target_evaluation_equals_separate_runs() {
+    let d = data();
+    let (mut prior, _) = train_prior(&d.table, &d.cate, &prior_cfg()).unwrap();
+    // positive gains, so the causal planner really runs for both targets
+    prior.alpha0 = 0.1;
+    prior.beta0 = 0.3;
+    let cases: Vec<LaneChange> = d.cases.iter().take(10).cloned().collect();
+    let cfg = EvalConfig {
+        keep_traces: true,
+        ..EvalConfig::default()
+    };
+    let targets = [TargetMode::SafeGap, TargetMode::Literal];
+    let joint = evaluate_targets(&cases, Some(&prior), &d.table, &cfg, &targets, &|| {}).unwrap();
+    assert_eq!(joint.len(), 2);
+    let strip = |mut e: Evaluation| {
+        e.seconds = 0.0;
+        for c in &mut e.cases {
+            c.plan_ms = 0.0;
+        }
+        e
+    };
+    for (ev, target) in joint.into_iter().zip(targets) {
+        let mut c = cfg.clone();
+        c.causal.target = target;
+        let alone = evaluate(&cases, Some(&prior), &d.table, &c).unwrap();
+        assert_eq!(ev.target, target);
+        assert!(
+            ev.cases
+                .iter()
+                .any(|r| r.causal.is_some() && r.causal != r.baseline)
+        );
+        assert_eq!(strip(ev), strip(alone), "target {target:?}");
+    }
+    assert!(evaluate_targets(&cases, Some(&prior), &d.table, &cfg, &[], &|| {}).is_err());
 }

@@ -23,7 +23,7 @@ use crate::figures::{self, BoxGroup, Line};
 use crate::report::{Report, num};
 use crate::truth::{Deltas, recording_truth};
 use cautraj_prior::{
-    EvalConfig, GainGrid, PriorConfig, TargetMode, evaluate_with_progress, train_prior, tune_gains,
+    EvalConfig, GainGrid, PriorConfig, TargetMode, evaluate_targets, train_prior, tune_gains,
     write_figures,
 };
 
@@ -437,13 +437,19 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
         .filter(|i| !validation.contains(i))
         .map(|i| ex.lane_changes[i].clone())
         .collect();
-    let pb = progress(2 * held.len() as u64, "planning", a.quiet);
-    let eval = evaluate_with_progress(&held, Some(&prior), &table, &eval_cfg, &|| pb.inc(1))?;
-    let mut lit_cfg = eval_cfg.clone();
-    lit_cfg.causal.target = TargetMode::Literal;
-    let eval_literal =
-        evaluate_with_progress(&held, Some(&prior), &table, &lit_cfg, &|| pb.inc(1))?;
+    let pb = progress(held.len() as u64, "planning", a.quiet);
+    // the baseline is planned once per case for both causal targets
+    let mut evals = evaluate_targets(
+        &held,
+        Some(&prior),
+        &table,
+        &eval_cfg,
+        &[eval_cfg.causal.target, TargetMode::Literal],
+        &|| pb.inc(1),
+    )?;
     pb.finish_and_clear();
+    let eval_literal = evals.pop().context("literal-target evaluation")?;
+    let eval = evals.pop().context("default-target evaluation")?;
     let eval_dir = a.out.join("planning");
     let fig_paths = write_figures(&eval_dir, &eval)?;
     let write_text = |name: &str, text: &str| {
