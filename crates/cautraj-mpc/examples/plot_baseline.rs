@@ -5,53 +5,15 @@
 //! Top: planned box-centre path, the reference knots and the surrounding vehicles' tracks.
 //! Bottom: speed and yaw of the plan.
 
-use cautraj_core::{Scenario, SvTrajectory, VehicleState};
 use cautraj_mpc::BaselineMpc;
+use cautraj_mpc::example::left_lane_change;
 use plotters::prelude::*;
-
-fn vs(t: f64, s: f64, d: f64, v: f64) -> VehicleState {
-    VehicleState {
-        t,
-        s,
-        d,
-        vs: v,
-        vd: 0.0,
-        a_s: 0.0,
-        a_d: 0.0,
-        length: 4.5,
-        width: 1.8,
-        lane: 2,
-    }
-}
-
-fn scenario() -> Scenario {
-    let (steps, dt) = (30, 0.2);
-    let sv = |role: &str, s0: f64, d: f64, v: f64| SvTrajectory {
-        role: role.into(),
-        states: (0..=steps)
-            .map(|k| vs(k as f64 * dt, s0 + v * k as f64 * dt, d, v))
-            .collect(),
-    };
-    Scenario {
-        ego: vs(0.0, 0.0, 0.0, 25.0),
-        destination: (150.0, 3.75),
-        desired_speed: 26.0,
-        steps,
-        dt,
-        surrounding: vec![
-            sv("fo", 40.0, 0.0, 22.0),
-            sv("ft", 70.0, 3.75, 27.0),
-            sv("bt", -40.0, 3.75, 24.0),
-        ],
-        road_edges: (-1.875, 5.625),
-    }
-}
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = std::env::args()
         .nth(1)
         .unwrap_or_else(|| "target/mpc_baseline_plan.svg".into());
-    let sc = scenario();
+    let sc = left_lane_change(30, 70.0);
     let res = BaselineMpc::default().plan_detailed(&sc)?;
     let root = SVGBackend::new(&out, (1100, 800)).into_drawing_area();
     root.fill(&WHITE)?;

@@ -279,47 +279,11 @@ impl Planner for BaselineMpc {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use cautraj_core::{SvTrajectory, VehicleState};
-
-    fn vs(t: f64, s: f64, d: f64, v: f64) -> VehicleState {
-        VehicleState {
-            t,
-            s,
-            d,
-            vs: v,
-            vd: 0.0,
-            a_s: 0.0,
-            a_d: 0.0,
-            length: 4.5,
-            width: 1.8,
-            lane: 2,
-        }
-    }
 
     /// A left lane change at 25 m/s with a slower leader in the original lane and a target
     /// lane follower well behind.
     pub(crate) fn scenario() -> Scenario {
-        let steps = 30;
-        let dt = 0.2;
-        let sv = |role: &str, s0: f64, d: f64, v: f64| SvTrajectory {
-            role: role.into(),
-            states: (0..=steps)
-                .map(|k| vs(k as f64 * dt, s0 + v * k as f64 * dt, d, v))
-                .collect(),
-        };
-        Scenario {
-            ego: vs(0.0, 0.0, 0.0, 25.0),
-            destination: (150.0, 3.75),
-            desired_speed: 26.0,
-            steps,
-            dt,
-            surrounding: vec![
-                sv("fo", 40.0, 0.0, 22.0),
-                sv("ft", 70.0, 3.75, 27.0),
-                sv("bt", -40.0, 3.75, 24.0),
-            ],
-            road_edges: (-1.875, 5.625),
-        }
+        crate::example::left_lane_change(30, 70.0)
     }
 
     #[test]

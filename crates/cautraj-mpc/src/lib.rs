@@ -5,7 +5,8 @@
 //! paper's misprinted A[3,2] and C[3] corrected), the QP of one MPC step on clarabel with a
 //! fixed sparsity pattern reused through data updates ([`qp`], eqs. 29–40), iterated
 //! linearisation with fallback and the closed loop ([`mpc`]), the benchmark scenario
-//! ([`benchmark`]) and the baseline planner ([`baseline`]) implementing
+//! ([`benchmark`]), a synthetic example lane change ([`example`]) and the baseline planner
+//! ([`baseline`]) implementing
 //! [`cautraj_core::Planner`]. The cost has an extension point ([`ExtraStateCost`]) for the
 //! causal-prior terms of eq. 41.
 //!
@@ -20,6 +21,7 @@ pub mod baseline;
 pub mod benchmark;
 pub mod config;
 pub mod error;
+pub mod example;
 pub mod model;
 pub mod mpc;
 pub mod qp;

@@ -210,45 +210,10 @@ impl Planner for CausalMpc {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use cautraj_core::SvTrajectory;
+    use cautraj_mpc::example::{constant_speed_state as vs, left_lane_change};
 
-    fn vs(t: f64, s: f64, d: f64, v: f64) -> VehicleState {
-        VehicleState {
-            t,
-            s,
-            d,
-            vs: v,
-            vd: 0.0,
-            a_s: 0.0,
-            a_d: 0.0,
-            length: 4.5,
-            width: 1.8,
-            lane: 2,
-        }
-    }
-
-    pub(crate) fn scenario() -> Scenario {
-        let steps = 25;
-        let dt = 0.2;
-        let sv = |role: &str, s0: f64, d: f64, v: f64| SvTrajectory {
-            role: role.into(),
-            states: (0..=steps)
-                .map(|k| vs(k as f64 * dt, s0 + v * k as f64 * dt, d, v))
-                .collect(),
-        };
-        Scenario {
-            ego: vs(0.0, 0.0, 0.0, 25.0),
-            destination: (125.0, 3.75),
-            desired_speed: 26.0,
-            steps,
-            dt,
-            surrounding: vec![
-                sv("fo", 40.0, 0.0, 22.0),
-                sv("ft", 60.0, 3.75, 27.0),
-                sv("bt", -40.0, 3.75, 24.0),
-            ],
-            road_edges: (-1.875, 5.625),
-        }
+    fn scenario() -> Scenario {
+        left_lane_change(25, 60.0)
     }
 
     #[test]

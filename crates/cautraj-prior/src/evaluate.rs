@@ -661,7 +661,7 @@ fn eval_case(
                 r.theta = Some(theta);
                 r.weights = Some(w);
                 if w.is_zero() && r.baseline.is_some() {
-                    r.causal = r.baseline.clone();
+                    r.causal = r.baseline;
                     traces.causal = traces.baseline.clone();
                 } else {
                     let planner = CausalMpc {

@@ -847,6 +847,27 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
         num(search.best_deviation, 3),
         search.baseline_deviation.map_or("–".into(), |d| num(d, 3))
     ));
+    r.p("The whole deviation surface of the search (m; rows α0, columns β0; (0, 0) is the baseline):");
+    let beta_heads: Vec<String> = search
+        .beta_grid
+        .iter()
+        .map(|b| format!("β0 = {b}"))
+        .collect();
+    let mut heads: Vec<&str> = vec!["α0"];
+    heads.extend(beta_heads.iter().map(String::as_str));
+    r.table(
+        &heads,
+        search
+            .alpha_grid
+            .iter()
+            .zip(&search.mean_deviation)
+            .map(|(a, row)| {
+                std::iter::once(a.to_string())
+                    .chain(row.iter().map(|d| d.map_or("–".into(), |d| num(d, 3))))
+                    .collect()
+            })
+            .collect(),
+    );
 
     r.h(
         2,
