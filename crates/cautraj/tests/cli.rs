@@ -1,15 +1,9 @@
 //! End-to-end tests of the `cautraj` binary on the bundled fixtures.
 
 use std::path::PathBuf;
-use std::process::Command;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_cautraj"))
-}
-
-fn fixtures() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../fixtures")
-}
+mod common;
+use common::{bin, failed, fixtures, succeeded};
 
 #[test]
 fn extract_writes_tables_with_y() {
@@ -21,8 +15,7 @@ fn extract_writes_tables_with_y() {
         .arg(out.path())
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let stdout = String::from_utf8_lossy(&o.stdout);
+    let stdout = succeeded(&o);
     assert!(stdout.contains("valid              2"), "{stdout}");
     assert!(stdout.contains("alongside_vehicle"), "{stdout}");
     let t = cautraj_ingest::read_table(&out.path().join("lane_changes.parquet")).unwrap();
@@ -58,8 +51,7 @@ fn extract_fails_cleanly_on_bad_input() {
         .arg(out.path().join("res"))
         .output()
         .unwrap();
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
+    let err = failed(&o);
     assert!(
         err.contains("01_tracks.csv") && err.contains("row 1") && err.contains("xVelocity"),
         "{err}"
@@ -80,7 +72,7 @@ fn plan_reproduces_the_benchmark_reference() {
         .arg(out.path().join("stats.json"))
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    succeeded(&o);
     let read = |p: PathBuf| -> Vec<Vec<f64>> {
         std::fs::read_to_string(p)
             .unwrap()
@@ -110,7 +102,7 @@ fn risk_scores_pairs() {
         .arg(&p)
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    succeeded(&o);
     let text = std::fs::read_to_string(&p).unwrap();
     let header = text.lines().next().unwrap();
     assert!(header.ends_with("rol,re_i,re_j,is"), "{header}");
@@ -132,7 +124,7 @@ fn simulate_then_extract() {
         .arg(dir.path())
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    succeeded(&o);
     assert!(dir.path().join("01_simulation.json").exists());
     assert!(dir.path().join("01_tracks.csv").exists());
     let out = dir.path().join("ex");
@@ -143,7 +135,7 @@ fn simulate_then_extract() {
         .arg(&out)
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    succeeded(&o);
     assert!(out.join("lane_changes.parquet").exists());
 }
 
@@ -170,7 +162,7 @@ fn plan_every_extracted_case() {
         .arg(&data)
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    succeeded(&o);
     let ex = dir.path().join("ex");
     let o = bin()
         .args(["extract", "--quiet", "--highd"])
@@ -179,7 +171,7 @@ fn plan_every_extracted_case() {
         .arg(&ex)
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    succeeded(&o);
     let n = cautraj_ingest::read_table(&ex.join("lane_changes.parquet"))
         .unwrap()
         .nrows();
@@ -193,7 +185,7 @@ fn plan_every_extracted_case() {
         .arg(&plan)
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    succeeded(&o);
     let eval: serde_json::Value =
         serde_json::from_slice(&std::fs::read(plan.join("evaluation.json")).unwrap()).unwrap();
     assert_eq!(eval["n_cases"], n);
@@ -212,7 +204,7 @@ fn plan_every_extracted_case() {
         .arg(&one)
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    succeeded(&o);
     let eval: serde_json::Value =
         serde_json::from_slice(&std::fs::read(one.join("evaluation.json")).unwrap()).unwrap();
     assert_eq!(eval["n_cases"], 1);
@@ -230,8 +222,7 @@ fn plan_every_extracted_case() {
             .arg(dir.path().join("bad"))
             .output()
             .unwrap();
-        assert!(!o.status.success());
-        let err = String::from_utf8_lossy(&o.stderr);
+        let err = failed(&o);
         assert!(err.contains(msg), "{err}");
     }
     assert!(!dir.path().join("bad").exists(), "no output on error");
@@ -248,16 +239,14 @@ fn reproduce_reads_other_datasets_and_rejects_bad_specs() {
         .arg(out.path())
         .output()
         .unwrap();
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
+    let err = failed(&o);
     assert!(err.contains("only 2 valid lane changes"), "{err}");
     let o = bin()
         .args(["reproduce", "--quiet", "--data", "kitti:/x", "--out"])
         .arg(out.path())
         .output()
         .unwrap();
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
+    let err = failed(&o);
     assert!(
         err.contains("citysim:DIR") && err.contains("kitti"),
         "{err}"
@@ -291,7 +280,7 @@ fn simulate_in_other_formats_then_extract() {
             .arg(&data)
             .output()
             .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        succeeded(&o);
         let out = dir.path().join(format!("ex-{format}"));
         let o = bin()
             .args(["extract", "--quiet", flag])

@@ -1,15 +1,7 @@
 //! `cautraj extract` on the CitySim, NGSIM and exiD fixtures, alone and pooled with highD.
 
-use std::path::PathBuf;
-use std::process::Command;
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_cautraj"))
-}
-
-fn fixtures() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../fixtures")
-}
+mod common;
+use common::{bin, failed, fixtures, succeeded};
 
 #[test]
 fn pooled_sources_keep_their_source_column() {
@@ -28,8 +20,7 @@ fn pooled_sources_keep_their_source_column() {
         .arg(out.path())
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let stdout = String::from_utf8_lossy(&o.stdout);
+    let stdout = succeeded(&o);
     assert!(stdout.contains("valid              8"), "{stdout}");
     let t = cautraj_ingest::read_table(&out.path().join("lane_changes.parquet")).unwrap();
     let mut sources: Vec<&str> = t.ids.iter().map(|i| i.source.as_str()).collect();
@@ -85,8 +76,7 @@ fn no_input_and_bad_cells_fail_cleanly() {
         .arg(out.path().join("res"))
         .output()
         .unwrap();
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
+    let err = failed(&o);
     assert!(
         err.contains("--citysim") && err.contains("--highd"),
         "{err}"
@@ -106,8 +96,7 @@ fn no_input_and_bad_cells_fail_cleanly() {
         .arg(out.path().join("res"))
         .output()
         .unwrap();
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
+    let err = failed(&o);
     assert!(
         err.contains("Bad-01.csv") && err.contains("row 3") && err.contains("laneId"),
         "{err}"
