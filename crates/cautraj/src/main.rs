@@ -50,13 +50,13 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Find lane changes in a highD folder and write the feature table.
+    /// Find lane changes in highD, CitySim, NGSIM or exiD data and write the feature table.
     Extract(extract::ExtractArgs),
     /// Average and conditional causal effects (GPS, DML + causal forest) with refuters.
     Effects(effects::EffectsArgs),
     /// Fit gradient boosting, random forest or SVR on a table and predict another.
     Fit(fit::FitArgs),
-    /// Plan a lane change with the MPC (benchmark scenario format).
+    /// Plan lane changes with the baseline or causal-prior MPC (extracted cases, or a scenario).
     Plan(plan::PlanArgs),
     /// The paper's tables and figures end to end, with a report (simulator data by default).
     Reproduce(reproduce::ReproduceArgs),
