@@ -86,8 +86,46 @@ fn main() -> std::process::ExitCode {
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", error_chain(&e));
             std::process::ExitCode::FAILURE
         }
+    }
+}
+
+/// The error and its causes joined by `: `, leaving out a cause whose text the message
+/// before it already ends with (library errors that print their source themselves).
+fn error_chain(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.is_empty() {
+            out = text;
+        } else if !out.ends_with(&text) {
+            out.push_str(": ");
+            out.push_str(&text);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::error_chain;
+
+    #[test]
+    fn a_cause_already_printed_is_not_repeated() {
+        let io = || std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
+        // the ingest error prints its io source itself
+        let lib = cautraj_ingest::IngestError::Io {
+            file: "x.csv".into(),
+            source: io(),
+        };
+        let e = anyhow::Error::new(lib).context("highd:DIR: cannot list");
+        assert_eq!(
+            error_chain(&e),
+            "highd:DIR: cannot list: x.csv: cannot read: no such file"
+        );
+        let e = anyhow::Error::new(io()).context("reading x.csv");
+        assert_eq!(error_chain(&e), "reading x.csv: no such file");
     }
 }
