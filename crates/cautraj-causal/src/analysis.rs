@@ -120,6 +120,39 @@ pub fn table3_modifiers() -> BTreeMap<String, Vec<String>> {
         .collect()
 }
 
+/// The Table 3 conditional variables moved to stage 1 (`d_ft_bt2` → `d_ft_bt1`, …): the
+/// same gaps, measured before the lane change, so that they are pre-treatment.
+pub fn stage1_modifiers() -> BTreeMap<String, Vec<String>> {
+    table3_modifiers()
+        .into_iter()
+        .map(|(t, xs)| {
+            let xs = xs
+                .into_iter()
+                .map(|x| match x.strip_suffix('2') {
+                    Some(stem) => format!("{stem}1"),
+                    None => x,
+                })
+                .collect();
+            (t, xs)
+        })
+        .collect()
+}
+
+impl CausalConfig {
+    /// The pre-treatment variant: W = every stage-1 variable
+    /// ([`AdjustmentRule::EarlierTiers`]) and X = the Table 3 gaps at stage 1
+    /// ([`stage1_modifiers`]); everything else as [`CausalConfig::default`]. It estimates the
+    /// total effect of a change of the stage-2 treatment, which the other stage-2 window
+    /// means may transmit; the paper's graph (the default) holds them fixed instead.
+    pub fn pre_treatment() -> Self {
+        Self {
+            adjustment: AdjustmentRule::EarlierTiers,
+            effect_modifiers: stage1_modifiers(),
+            ..Self::default()
+        }
+    }
+}
+
 impl Default for CausalConfig {
     fn default() -> Self {
         Self {
@@ -378,10 +411,17 @@ pub fn analyse_with_progress(
             )));
         }
         let desc = graph.descendants_of(tname)?;
+        let tier_of = |n: &str| graph.nodes().iter().find(|v| v.name == n).map(|v| v.tier);
         for xn in &x_names {
             if desc.contains(&xn.as_str()) {
                 warnings.push(format!(
                     "{tname}: effect modifier {xn} is a descendant of the treatment in the graph"
+                ));
+            } else if cfg.adjustment == AdjustmentRule::EarlierTiers
+                && tier_of(xn).is_some_and(|tx| Some(tx) >= tier_of(tname))
+            {
+                warnings.push(format!(
+                    "{tname}: effect modifier {xn} is not pre-treatment (same or later stage), which the earlier-tiers adjustment assumes"
                 ));
             }
         }
@@ -748,6 +788,27 @@ mod tests {
         assert_eq!(partial.refute.placebo, 5);
         assert_eq!(partial.dml, DmlConfig::default());
         assert_eq!(partial.effect_modifiers, table3_modifiers());
+    }
+
+    #[test]
+    fn pre_treatment_config_moves_the_table3_gaps_to_stage_one() {
+        use cautraj_core::table::TABLE1_COLUMNS;
+        let pre = CausalConfig::pre_treatment();
+        assert_eq!(pre.adjustment, AdjustmentRule::EarlierTiers);
+        let t3 = table3_modifiers();
+        assert_eq!(
+            pre.effect_modifiers.keys().collect::<Vec<_>>(),
+            t3.keys().collect::<Vec<_>>()
+        );
+        for (t, xs) in &pre.effect_modifiers {
+            let want: Vec<String> = t3[t].iter().map(|x| x.replace('2', "1")).collect();
+            assert_eq!(xs, &want, "{t}");
+            assert!(
+                xs.iter().all(|x| TABLE1_COLUMNS.contains(&x.as_str())),
+                "{t}"
+            );
+        }
+        assert_eq!(pre.nuisance, CausalConfig::default().nuisance);
     }
 
     #[test]

@@ -51,6 +51,17 @@ pub enum AdjustmentRule {
     /// (precision variables reduce the nuisance noise). Default.
     #[default]
     Confounders,
+    /// Every variable of an earlier tier than the treatment (all of stage 1 for a stage-2
+    /// treatment): the pre-treatment set by time order, not derived from the edges. For
+    /// data whose stage-2 columns are window means over the manoeuvre, every other stage-2
+    /// column (gaps, accelerations, the other vehicles' speeds) can respond to a change of
+    /// the treatment at the start of stage 2, so none of them may be adjusted for; the
+    /// simulator's interventions are of this kind, and so are real trajectories. It is NOT
+    /// a back-door set of the paper's graph (there a stage-2 acceleration causes both the
+    /// stage-2 speed and `y`); it assumes that the confounding of T and y runs through
+    /// stage 1. Use it with pre-treatment effect modifiers
+    /// ([`crate::analysis::stage1_modifiers`]).
+    EarlierTiers,
 }
 
 /// A typed, tiered DAG.
@@ -229,10 +240,12 @@ impl CausalGraph {
         v.into_iter().map(|i| self.nodes[i].name.as_str()).collect()
     }
 
-    /// The back-door adjustment set W for the effect of `treatment` on `outcome`, derived
-    /// from the edges (never hand-listed), in node order. Both rules give sets that contain
-    /// no descendant of the treatment and contain its parents, hence block every back-door
-    /// path; [`CausalGraph::satisfies_backdoor`] verifies this independently.
+    /// The adjustment set W for the effect of `treatment` on `outcome`, in node order.
+    /// [`AdjustmentRule::Parents`] and [`AdjustmentRule::Confounders`] are derived from the
+    /// edges (never hand-listed) and give sets that contain no descendant of the treatment
+    /// and contain its parents, hence block every back-door path
+    /// ([`CausalGraph::satisfies_backdoor`] verifies this independently);
+    /// [`AdjustmentRule::EarlierTiers`] is the time-ordered pre-treatment set.
     pub fn adjustment_set(
         &self,
         treatment: &str,
@@ -254,6 +267,9 @@ impl CausalGraph {
                     .filter(|v| *v != t && *v != y && !desc.contains(v))
                     .collect()
             }
+            AdjustmentRule::EarlierTiers => (0..self.nodes.len())
+                .filter(|&v| self.nodes[v].tier < self.nodes[t].tier)
+                .collect(),
         };
         Ok(self.names(set.into_iter()))
     }
@@ -512,6 +528,34 @@ mod tests {
         assert!(
             !g.satisfies_backdoor("lc_ax2", OUTCOME, &["lc_vx2", "lc_vx1"])
                 .unwrap()
+        );
+    }
+
+    #[test]
+    fn earlier_tiers_is_stage_one_and_not_a_backdoor_set_of_the_paper_graph() {
+        use cautraj_core::table::TABLE1_COLUMNS;
+        let g = CausalGraph::paper();
+        for t in TREATMENTS {
+            let w = g
+                .adjustment_set(t, OUTCOME, AdjustmentRule::EarlierTiers)
+                .unwrap();
+            let mut want: Vec<&str> = TABLE1_COLUMNS.to_vec();
+            want.sort_unstable();
+            let mut got = w.clone();
+            got.sort_unstable();
+            assert_eq!(got, want, "{t}");
+        }
+        // in the paper's graph lc_ax2 -> lc_vx2 and lc_ax2 -> y: stage 1 alone leaves that
+        // back-door path open (the rule rests on time order, not on these edges)
+        let w = g
+            .adjustment_set("lc_vx2", OUTCOME, AdjustmentRule::EarlierTiers)
+            .unwrap();
+        assert!(!g.satisfies_backdoor("lc_vx2", OUTCOME, &w).unwrap());
+        // a stage-1 variable has no earlier tier
+        assert!(
+            g.adjustment_set("lc_vx1", OUTCOME, AdjustmentRule::EarlierTiers)
+                .unwrap()
+                .is_empty()
         );
     }
 

@@ -26,7 +26,7 @@ pub use error::CausalError;
 pub use analysis::{
     Analysis, CateColumns, CausalConfig, DmlEstimator, DmlSummary, Effect, GpsEstimator,
     GpsSummary, NuisanceConfig, Progress, TreatmentEffects, analyse, analyse_with_progress,
-    table3_modifiers,
+    stage1_modifiers, table3_modifiers,
 };
 pub use dml::{DmlConfig, FinalStage, TuneConfig};
 pub use forest::{CausalForest, ForestConfig};

@@ -27,6 +27,11 @@ pub struct EffectsArgs {
     /// Settings as JSON (fields of cautraj_causal::CausalConfig).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Adjust for the stage-1 variables only, with the Table 3 gaps at stage 1 as effect
+    /// modifiers, instead of the paper's graph (overrides the config's `adjustment` and
+    /// `effect_modifiers`; see `CausalConfig::pre_treatment`).
+    #[arg(long)]
+    pub pre_treatment: bool,
     #[arg(long)]
     pub quiet: bool,
 }
@@ -108,6 +113,11 @@ pub fn run(a: &EffectsArgs) -> Result<()> {
     let mut cfg = load_config(a.config.as_ref())?;
     if let Some(n) = a.placebo {
         cfg.refute.placebo = n;
+    }
+    if a.pre_treatment {
+        let pre = CausalConfig::pre_treatment();
+        cfg.adjustment = pre.adjustment;
+        cfg.effect_modifiers = pre.effect_modifiers;
     }
     let table = cautraj_ingest::read_table(&a.table)?;
     let names: Vec<&str> = a.treatments.iter().flatten().map(String::as_str).collect();

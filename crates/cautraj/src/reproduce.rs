@@ -85,6 +85,13 @@ pub struct TreatmentSummary {
     pub correlation: f64,
     pub gps_placebo_p: f64,
     pub dml_placebo_p: f64,
+    /// DML ATE with the pre-treatment adjustment set (stage 1 only, stage-1 effect
+    /// modifiers; [`cautraj_causal::CausalConfig::pre_treatment`]).
+    pub pre_dml_ate: f64,
+    pub pre_dml_lower: f64,
+    pub pre_dml_upper: f64,
+    pub pre_cate_r: Option<f64>,
+    pub pre_coverage: Option<f64>,
 }
 
 /// What the data stage produced.
@@ -367,6 +374,22 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
         "causal effects (GPS, DML, refuters)",
         t0.elapsed().as_secs_f64(),
     ));
+    // the same estimators with the pre-treatment adjustment set, for comparison (no
+    // refuters: only the estimates and intervals are reported)
+    let t0 = Instant::now();
+    let mut pre_cfg = cautraj_causal::CausalConfig {
+        seed: a.seed,
+        ..cautraj_causal::CausalConfig::pre_treatment()
+    };
+    pre_cfg.refute.placebo = 0;
+    pre_cfg.refute.random_common_cause = 0;
+    pre_cfg.refute.subset = 0;
+    let pre = run_analysis(&table, &[], &pre_cfg, a.quiet)?;
+    write_analysis(&a.out.join("effects_pre_treatment"), &table, &pre)?;
+    timings.push((
+        "causal effects, pre-treatment adjustment (DML, GPS)",
+        t0.elapsed().as_secs_f64(),
+    ));
 
     // truth aligned with the table rows
     let truth_cols: Option<Vec<Vec<f64>>> = data.truth.as_ref().map(|m| {
@@ -535,6 +558,7 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
     r.h(2, "Average treatment effects (paper Fig. 9)");
     let mut rows = Vec::new();
     let mut cate_rows = Vec::new();
+    let mut pre_rows = Vec::new();
     let mut summary = Summary {
         seed: a.seed,
         quick: a.quick,
@@ -557,11 +581,13 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
             .collect(),
     };
     for (j, tname) in TREATMENTS.iter().enumerate() {
-        let Some(te) = analysis.get(tname) else {
+        let (Some(te), Some(pe)) = (analysis.get(tname), pre.get(tname)) else {
             continue;
         };
         let truth = truth_cols.as_ref().map(|tc| &tc[j]);
-        let (truth_raw, truth_norm, r_cate, cover) = match truth {
+        // (true ATE raw, true ATE normalised, Pearson r of θ with the per-case truth,
+        // interval coverage of the per-case truth)
+        let versus_truth = |te: &cautraj_causal::TreatmentEffects| match truth {
             Some(tc) => {
                 let idx: Vec<usize> = (0..tc.len()).filter(|&i| tc[i].is_finite()).collect();
                 let tr: Vec<f64> = idx.iter().map(|&i| tc[i]).collect();
@@ -590,6 +616,8 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
             }
             None => (f64::NAN, f64::NAN, f64::NAN, f64::NAN),
         };
+        let (truth_raw, truth_norm, r_cate, cover) = versus_truth(te);
+        let (_, _, pre_r, pre_cover) = versus_truth(pe);
         let pl = |p: &Option<cautraj_causal::refute::PlaceboSummary>| {
             p.as_ref().map_or(f64::NAN, |p| p.p_value)
         };
@@ -607,7 +635,41 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
             correlation: te.correlation,
             gps_placebo_p: pl(&te.gps.placebo),
             dml_placebo_p: pl(&te.dml.placebo),
+            pre_dml_ate: pe.dml.ate.estimate,
+            pre_dml_lower: pe.dml.ate.lower,
+            pre_dml_upper: pe.dml.ate.upper,
+            pre_cate_r: known.then_some(pre_r),
+            pre_coverage: known.then_some(pre_cover),
         });
+        let holds = |e: &cautraj_causal::Effect| {
+            if known {
+                (e.lower <= truth_norm && truth_norm <= e.upper).to_string()
+            } else {
+                "–".into()
+            }
+        };
+        let ci = |e: &cautraj_causal::Effect| {
+            format!(
+                "{} [{}, {}]",
+                num(e.estimate, 3),
+                num(e.lower, 3),
+                num(e.upper, 3)
+            )
+        };
+        pre_rows.push(vec![
+            format!("`{tname}`"),
+            num(truth_norm, 3),
+            ci(&te.dml.ate),
+            holds(&te.dml.ate),
+            ci(&pe.dml.ate),
+            holds(&pe.dml.ate),
+            num(pe.dml.r2_treatment, 3),
+            ci(&pe.gps.ate),
+            num(r_cate, 3),
+            num(pre_r, 3),
+            num(cover, 3),
+            num(pre_cover, 3),
+        ]);
         rows.push(vec![
             format!("`{tname}`"),
             num(PAPER_ATE[j], 2),
@@ -660,6 +722,31 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
     }
     for w in &analysis.warnings {
         r.p(format!("Warning: {w}"));
+    }
+    r.h(
+        3,
+        "Adjustment set: the paper's graph versus pre-treatment variables",
+    );
+    r.p("The paper's graph (above) adjusts for the other stage-2 variables: the gaps, accelerations and the other vehicles' speeds over stage 2. They are window means over the manoeuvre, so a change of the treatment at the start of stage 2 moves them too, and holding them fixed answers a different question than the intervention. The pre-treatment variant adjusts for the 22 stage-1 variables only, with the Table 3 gaps taken at stage 1 as effect modifiers (`CausalConfig::pre_treatment`, no refuters). On simulated data, `holds` says whether the 95 % interval contains the simulator's true effect.");
+    r.table(
+        &[
+            "treatment",
+            "true ATE",
+            "DML, paper graph",
+            "holds",
+            "DML, pre-treatment",
+            "holds",
+            "R² of T given X, W (pre-treatment)",
+            "GPS, pre-treatment",
+            "CATE r, paper graph",
+            "CATE r, pre-treatment",
+            "CATE coverage, paper graph",
+            "CATE coverage, pre-treatment",
+        ],
+        pre_rows,
+    );
+    for w in &pre.warnings {
+        r.p(format!("Warning (pre-treatment): {w}"));
     }
     let groups: Vec<BoxGroup> = analysis
         .treatments

@@ -31,6 +31,7 @@ fn quick_reproduction_writes_a_complete_report() {
         "## Data and lane changes",
         "## Causal graph",
         "## Average treatment effects (paper Fig. 9)",
+        "### Adjustment set: the paper's graph versus pre-treatment variables",
         "## Conditional effects (paper Fig. 10)",
         "## Correlation versus causal effect (paper Fig. 16)",
         "## Example plan of the baseline MPC (paper Fig. 11)",
@@ -69,6 +70,7 @@ fn quick_reproduction_writes_a_complete_report() {
         "effects/cate.csv",
         "effects/graph.dot",
         "effects/true_effects.csv",
+        "effects_pre_treatment/effects.json",
         "extract/lane_changes.parquet",
     ] {
         assert!(out.path().join(f).exists(), "{f}");
@@ -146,6 +148,11 @@ fn quick_reproduction_writes_a_complete_report() {
             "correlation",
             "gps_placebo_p",
             "dml_placebo_p",
+            "pre_dml_ate",
+            "pre_dml_lower",
+            "pre_dml_upper",
+            "pre_cate_r",
+            "pre_coverage",
         ] {
             assert!(
                 close(&t[k], &g[k]),
