@@ -955,6 +955,9 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
             })
             .collect(),
     );
+    if search.alpha0 == 0.0 && search.beta0 == 0.0 {
+        r.p("The search chose α0 = β0 = 0: every positive gain moved the plans further from the human trajectories, so below the causal-prior planner is the baseline (identical columns), not a failure of the run.");
+    }
 
     r.h(
         2,
