@@ -433,6 +433,68 @@ pub(crate) fn i64s(df: &DataFrame, name: &str) -> Vec<i64> {
     out
 }
 
+/// Row positions of a scanned frame whose columns are read in place, chunk by chunk (the
+/// direct scan yields one chunk per parsed piece of the file; copying every column into one
+/// vector cost more than the row loop that reads them).
+pub(crate) struct Rows {
+    /// First row of each chunk.
+    starts: Vec<usize>,
+}
+
+impl Rows {
+    /// Aligns the chunks of all columns of `df` (a no-op for a scanned frame) and records
+    /// where each chunk starts.
+    pub(crate) fn of(df: &mut DataFrame) -> Self {
+        df.align_chunks();
+        let mut starts = Vec::new();
+        let mut at = 0;
+        if let Some(c) = df.columns().first() {
+            for len in c.as_materialized_series().chunk_lengths() {
+                starts.push(at);
+                at += len;
+            }
+        }
+        if starts.is_empty() {
+            starts.push(0);
+        }
+        Self { starts }
+    }
+    /// (chunk, index within the chunk) of row `r`.
+    #[inline]
+    pub(crate) fn locate(&self, r: usize) -> (usize, usize) {
+        let k = self.starts.partition_point(|&s| s <= r).saturating_sub(1);
+        (k, r - self.starts[k])
+    }
+}
+
+/// A scanned column read in place, one slice per chunk (see [`Rows`]).
+pub(crate) struct Parts<'a, T>(Vec<&'a [T]>);
+
+impl<T: Copy> Parts<'_, T> {
+    #[inline]
+    pub(crate) fn at(&self, (k, i): (usize, usize)) -> T {
+        self.0[k][i]
+    }
+}
+
+/// A float column in place (the scan guarantees no nulls).
+pub(crate) fn f64_parts<'a>(df: &'a DataFrame, name: &str) -> Parts<'a, f64> {
+    let ca = df
+        .column(name)
+        .and_then(|c| c.f64())
+        .expect("scanned column");
+    Parts(ca.downcast_iter().map(|a| &a.values()[..]).collect())
+}
+
+/// An integer column in place (the scan guarantees no nulls).
+pub(crate) fn i64_parts<'a>(df: &'a DataFrame, name: &str) -> Parts<'a, i64> {
+    let ca = df
+        .column(name)
+        .and_then(|c| c.i64())
+        .expect("scanned column");
+    Parts(ca.downcast_iter().map(|a| &a.values()[..]).collect())
+}
+
 /// A string column as owned strings.
 pub(crate) fn strs(df: &DataFrame, name: &str) -> Vec<String> {
     let ca = df

@@ -10,7 +10,7 @@ use cautraj_core::{
 };
 use rayon::prelude::*;
 
-use crate::csvscan::{f64s, float, i64s, int, scan, string, strs};
+use crate::csvscan::{Rows, f64_parts, f64s, float, i64_parts, i64s, int, scan, string, strs};
 use crate::error::IngestError;
 
 /// The three files of one highD recording.
@@ -410,21 +410,25 @@ pub fn read_recording(files: &HighdFiles) -> Result<Recording, IngestError> {
             _ => int(c),
         })
         .collect();
-    let df = scan(path, &specs)?;
+    let mut df = scan(path, &specs)?;
     let n = df.height();
-    let frame = i64s(&df, "frame");
+    let rows = Rows::of(&mut df);
+    let frame = i64_parts(&df, "frame");
+    let x = f64_parts(&df, "x");
+    let y = f64_parts(&df, "y");
+    let w = f64_parts(&df, "width");
+    let h = f64_parts(&df, "height");
+    let vx = f64_parts(&df, "xVelocity");
+    let vy = f64_parts(&df, "yVelocity");
+    let ax = f64_parts(&df, "xAcceleration");
+    let ay = f64_parts(&df, "yAcceleration");
+    let lane = i64_parts(&df, "laneId");
+    let nb: Vec<_> = TRACK_COLUMNS[10..18]
+        .iter()
+        .map(|c| i64_parts(&df, c))
+        .collect();
+    // ids are read once per row by the grouping below, so they get one contiguous copy
     let id = i64s(&df, "id");
-    let x = f64s(&df, "x");
-    let y = f64s(&df, "y");
-    let w = f64s(&df, "width");
-    let h = f64s(&df, "height");
-    let vx = f64s(&df, "xVelocity");
-    let vy = f64s(&df, "yVelocity");
-    let ax = f64s(&df, "xAcceleration");
-    let ay = f64s(&df, "yAcceleration");
-    let lane = i64s(&df, "laneId");
-    let nb: Vec<Vec<i64>> = TRACK_COLUMNS[10..18].iter().map(|c| i64s(&df, c)).collect();
-    drop(df);
 
     let meta_index: HashMap<u32, usize> =
         tmeta.iter().enumerate().map(|(k, m)| (m.id, k)).collect();
@@ -468,7 +472,8 @@ pub fn read_recording(files: &HighdFiles) -> Result<Recording, IngestError> {
         for &r in &order[start..end] {
             let r = r as usize;
             let row = r + 1;
-            let f = frame[r];
+            let at = rows.locate(r);
+            let f = frame.at(at);
             if f == prev_frame {
                 return Err(IngestError::cell(
                     path,
@@ -486,31 +491,31 @@ pub fn read_recording(files: &HighdFiles) -> Result<Recording, IngestError> {
                 ));
             }
             prev_frame = f;
-            if w[r] <= 0.0 {
+            if w.at(at) <= 0.0 {
                 return Err(IngestError::cell(path, row, "width", "zero-size vehicle"));
             }
-            if h[r] <= 0.0 {
+            if h.at(at) <= 0.0 {
                 return Err(IngestError::cell(path, row, "height", "zero-size vehicle"));
             }
             if f.rem_euclid(step) != 0 {
                 continue;
             }
-            let lane_id = i32::try_from(lane[r])
+            let lane_id = i32::try_from(lane.at(at))
                 .map_err(|_| IngestError::cell(path, row, "laneId", "lane id out of range"))?;
             states.push(to_road_frame(
                 m.direction,
                 f as f64 / meta.frame_rate,
-                x[r],
-                y[r],
-                w[r],
-                h[r],
-                vx[r],
-                vy[r],
-                ax[r],
-                ay[r],
+                x.at(at),
+                y.at(at),
+                w.at(at),
+                h.at(at),
+                vx.at(at),
+                vy.at(at),
+                ax.at(at),
+                ay.at(at),
                 lane_id,
             ));
-            let g = |k: usize| as_id(nb[k][r], row, TRACK_COLUMNS[10 + k]);
+            let g = |k: usize| as_id(nb[k].at(at), row, TRACK_COLUMNS[10 + k]);
             neighbours.push(Neighbours {
                 preceding: g(0)?,
                 following: g(1)?,
