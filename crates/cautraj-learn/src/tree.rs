@@ -479,6 +479,96 @@ fn scratch_pair<'a>(
     }
 }
 
+/// The build leaf (node index) reached by a row whose bin in feature `f` is `bin_of(f)`.
+fn build_leaf(nodes: &[BNode], bin_of: impl Fn(usize) -> u8) -> usize {
+    let mut i = 0;
+    while let BNode::Split {
+        feature,
+        bin,
+        left,
+        right,
+    } = &nodes[i]
+    {
+        i = if bin_of(*feature) <= *bin {
+            *left
+        } else {
+            *right
+        };
+    }
+    i
+}
+
+/// Reused buffers of [`Builder::scan_hist_k`]: per non-empty bin the left count, the left
+/// statistics and the bin; the gains of the admissible candidates.
+struct ScanScratch<const K: usize> {
+    nl: Vec<usize>,
+    left: Vec<[f64; K]>,
+    bin: Vec<u8>,
+    gains: Vec<f64>,
+}
+
+impl<const K: usize> ScanScratch<K> {
+    fn new() -> Self {
+        Self {
+            nl: Vec::new(),
+            left: Vec::new(),
+            bin: Vec::new(),
+            gains: Vec::new(),
+        }
+    }
+    /// Room for `len` candidates in the per-bin buffers.
+    fn reserve(&mut self, len: usize) {
+        if self.nl.len() < len {
+            self.nl.resize(len, 0);
+            self.left.resize(len, [0.0; K]);
+            self.bin.resize(len, 0);
+        }
+    }
+}
+
+/// Index and value of the first maximum of `gains` (strictly larger than every earlier
+/// value), `None` when every value is −∞. Callers store inadmissible and non-finite gains
+/// as −∞, so this is the first finite maximum. Four interleaved lanes keep the comparisons
+/// independent; each lane keeps its first maximum and ties between lanes go to the lowest
+/// index, which is the first maximum of the whole slice.
+fn first_max(gains: &[f64]) -> Option<(usize, f64)> {
+    const L: usize = 4;
+    let mut bv = [f64::NEG_INFINITY; L];
+    let mut bi = [usize::MAX; L];
+    let chunks = gains.chunks_exact(L);
+    let rest = chunks.remainder();
+    for (c, chunk) in chunks.enumerate() {
+        for l in 0..L {
+            let g = chunk[l];
+            let take = g > bv[l];
+            bv[l] = if take { g } else { bv[l] };
+            bi[l] = if take { c * L + l } else { bi[l] };
+        }
+    }
+    let base = gains.len() - rest.len();
+    for (l, &g) in rest.iter().enumerate() {
+        if g > bv[l] {
+            bv[l] = g;
+            bi[l] = base + l;
+        }
+    }
+    let mut best: Option<(usize, f64)> = None;
+    for l in 0..L {
+        if bi[l] != usize::MAX && best.is_none_or(|(i, v)| bv[l] > v || (bv[l] == v && bi[l] < i)) {
+            best = Some((bi[l], bv[l]));
+        }
+    }
+    best
+}
+
+/// A gain as [`first_max`] expects it: inadmissible (`None`) and non-finite gains become −∞.
+fn gain_key(g: Option<f64>) -> f64 {
+    match g {
+        Some(v) if v.is_finite() => v,
+        _ => f64::NEG_INFINITY,
+    }
+}
+
 #[derive(Clone, Copy)]
 struct Best {
     gain: f64,
@@ -560,6 +650,7 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
             sorted: None,
         }];
         let mut parent_sums = vec![0.0; self.k];
+        let (mut scratch1, mut scratch2) = (ScanScratch::<1>::new(), ScanScratch::<2>::new());
         while let Some(w) = stack.pop() {
             let n = w.hi - w.lo;
             let leaf = BNode::Leaf { lo: w.lo, hi: w.hi };
@@ -616,10 +707,10 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
             for &f in &cands {
                 let cand = match (&hist, &sorted) {
                     (Some(h), _) if k == 2 => {
-                        self.scan_hist_k::<2>(h, f, &parent_sums, pt, n, min_child)
+                        self.scan_hist_k::<2>(h, f, &parent_sums, pt, n, min_child, &mut scratch2)
                     }
                     (Some(h), _) if k == 1 => {
-                        self.scan_hist_k::<1>(h, f, &parent_sums, pt, n, min_child)
+                        self.scan_hist_k::<1>(h, f, &parent_sums, pt, n, min_child, &mut scratch1)
                     }
                     (Some(h), _) => self.scan_hist(h, f, &parent_sums, pt, n, min_child),
                     (None, Some(keys)) => {
@@ -644,7 +735,7 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
                 }
                 continue;
             };
-            let mid = self.partition(w.lo, w.hi, best.feature, best.bin);
+            let mid = self.partition(w.lo, w.hi, best.feature, best.bin, sorted.is_some());
             let (nl, nr) = (mid - w.lo, w.hi - mid);
             let (mut hl, mut hr) = (None, None);
             let (mut sl, mut sr) = (None, None);
@@ -765,7 +856,14 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
         hist
     }
 
-    /// [`Builder::scan_hist`] for a fixed number of statistics (no scratch slices).
+    /// [`Builder::scan_hist`] for a fixed number of statistics, in three branch-light
+    /// passes: prefix sums over the bins, kept only at non-empty bins (an empty bin repeats
+    /// the previous candidate exactly, and an equal gain never replaces the best under the
+    /// strict comparison, so skipping it changes nothing); the gains of the admissible
+    /// candidates (no loop-carried work but the index, so consecutive divisions overlap);
+    /// the first strict maximum. Same candidates, same arithmetic and the same choice as
+    /// scoring each bin in order with [`Builder::consider`].
+    #[allow(clippy::too_many_arguments)]
     fn scan_hist_k<const K: usize>(
         &self,
         hist: &[f64],
@@ -774,41 +872,65 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
         pt: f64,
         n: usize,
         min_child: usize,
+        scratch: &mut ScanScratch<K>,
     ) -> Option<Best> {
         debug_assert_eq!(self.k, K);
         let stride = K + 1;
         let nb = self.offsets[f + 1] - self.offsets[f];
         let sec = &hist[self.offsets[f] * stride..self.offsets[f + 1] * stride];
+        let nc = nb.saturating_sub(1);
         let mut par = [0.0; K];
         par.copy_from_slice(parent);
-        let (mut left, mut right) = ([0.0; K], [0.0; K]);
+        scratch.reserve(nc);
+        // pass 1: prefix sums, compacted to the non-empty bins (branch-free write)
+        let mut left = [0.0; K];
         let mut nl = 0usize;
-        let mut best: Option<Best> = None;
-        for (b, cell) in sec
-            .chunks_exact(stride)
-            .take(nb.saturating_sub(1))
-            .enumerate()
-        {
-            // no branch on empty bins (frequent and unpredictable in small nodes): an empty
-            // bin adds exact zeros and repeats the previous candidate, whose equal gain never
-            // replaces the best (strict comparison)
-            nl += cell[0] as usize; // exact: counts are small integers
+        let mut m = 0usize;
+        for (b, cell) in sec.chunks_exact(stride).take(nc).enumerate() {
+            let c = cell[0] as usize; // exact: counts are small integers
+            nl += c;
             for j in 0..K {
                 left[j] += cell[1 + j];
             }
-            let nr = n.saturating_sub(nl);
-            if nl < min_child {
-                continue;
-            }
-            if nr < min_child {
-                break;
-            }
+            scratch.nl[m] = nl;
+            scratch.left[m] = left;
+            scratch.bin[m] = b as u8;
+            m += usize::from(c != 0);
+        }
+        // admissible candidates: nl grows with the index, so they form one run
+        let lo = scratch.nl[..m].partition_point(|&c| c < min_child);
+        let hi = lo + scratch.nl[lo..m].partition_point(|&c| n.saturating_sub(c) >= min_child);
+        // pass 2: gains
+        let parent_stats = NodeStats {
+            count: n,
+            sums: &par,
+        };
+        scratch.gains.clear();
+        for (&nl, left) in scratch.nl[lo..hi].iter().zip(&scratch.left[lo..hi]) {
+            let mut right = [0.0; K];
             for j in 0..K {
                 right[j] = par[j] - left[j];
             }
-            self.consider(&mut best, f, b as u8, pt, &par, n, &left, nl, &right, nr);
+            let g = self.rule.split_gain_given(
+                pt,
+                parent_stats,
+                NodeStats {
+                    count: nl,
+                    sums: left,
+                },
+                NodeStats {
+                    count: n - nl,
+                    sums: &right,
+                },
+            );
+            scratch.gains.push(gain_key(g));
         }
-        best
+        // pass 3: the first maximum
+        first_max(&scratch.gains).map(|(i, gain)| Best {
+            gain,
+            feature: f,
+            bin: scratch.bin[lo + i],
+        })
     }
 
     fn scan_hist(
@@ -991,34 +1113,45 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
     }
 
     /// Stable partition of `lo..hi` by `bin(feature) <= bin`; returns the split position.
-    fn partition(&mut self, lo: usize, hi: usize, feature: usize, bin: u8) -> usize {
+    /// With `track`, `newpos` receives every entry's new position (what [`Builder::split_keys`]
+    /// needs). Branch-free: each entry is written both to the next left slot (in place, never
+    /// ahead of the read position) and to the next right slot of the scratch buffers, and
+    /// only the matching cursor advances.
+    fn partition(&mut self, lo: usize, hi: usize, feature: usize, bin: u8, track: bool) -> usize {
         let k = self.k;
         let col = self.data.column(feature);
+        let n = hi - lo;
         self.scratch_s.clear();
+        self.scratch_s.resize(n, 0);
         self.scratch_l.clear();
+        self.scratch_l.resize(n * k, 0.0);
         self.newpos.clear();
         let mut w = lo;
+        let mut r = 0usize;
         for pos in lo..hi {
             let s = self.samples[pos];
-            if col[s as usize] <= bin {
-                self.samples[w] = s;
-                self.labels.copy_within(pos * k..pos * k + k, w * k);
-                self.newpos.push(w as u32);
-                w += 1;
-            } else {
-                self.newpos.push(RIGHT | self.scratch_s.len() as u32);
-                self.scratch_s.push(s);
-                self.scratch_l
-                    .extend_from_slice(&self.labels[pos * k..pos * k + k]);
+            let left = col[s as usize] <= bin;
+            self.samples[w] = s;
+            self.scratch_s[r] = s;
+            for c in 0..k {
+                let v = self.labels[pos * k + c];
+                self.labels[w * k + c] = v;
+                self.scratch_l[r * k + c] = v;
             }
+            if track {
+                self.newpos
+                    .push(if left { w as u32 } else { RIGHT | r as u32 });
+            }
+            w += usize::from(left);
+            r += usize::from(!left);
         }
         for np in &mut self.newpos {
             if *np & RIGHT != 0 {
                 *np = (*np & !RIGHT) + w as u32;
             }
         }
-        self.samples[w..hi].copy_from_slice(&self.scratch_s);
-        self.labels[w * k..hi * k].copy_from_slice(&self.scratch_l);
+        self.samples[w..hi].copy_from_slice(&self.scratch_s[..r]);
+        self.labels[w * k..hi * k].copy_from_slice(&self.scratch_l[..r * k]);
         w
     }
 
@@ -1036,26 +1169,21 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
                 &self.samples
             }
             Some(est) => {
-                let leaf_of: Vec<usize> = est
-                    .iter()
-                    .map(|&s| {
-                        let mut i = 0;
-                        while let BNode::Split {
-                            feature,
-                            bin,
-                            left,
-                            right,
-                        } = &self.nodes[i]
-                        {
-                            i = if self.data.get(s as usize, *feature) <= *bin {
-                                *left
-                            } else {
-                                *right
-                            };
-                        }
-                        i
-                    })
-                    .collect();
+                // the build leaf of a row depends on its bins only: walk the tree once per
+                // bin when there is a single feature, once per row otherwise
+                let leaf_of: Vec<usize> = if self.data.n_features() == 1 {
+                    let table: Vec<usize> = (0..self.data.n_bins(0))
+                        .map(|b| build_leaf(&self.nodes, |_| b as u8))
+                        .collect();
+                    let col = self.data.column(0);
+                    est.iter()
+                        .map(|&s| table[col[s as usize] as usize])
+                        .collect()
+                } else {
+                    est.iter()
+                        .map(|&s| build_leaf(&self.nodes, |f| self.data.get(s as usize, f)))
+                        .collect()
+                };
                 let mut counts = vec![0usize; self.nodes.len() + 1];
                 for &l in &leaf_of {
                     counts[l + 1] += 1;
@@ -1284,6 +1412,35 @@ mod tests {
             );
             assert_eq!(tree.n_leaves(), 2);
         }
+    }
+
+    /// The four-lane first maximum equals a plain left-to-right scan with the engine's
+    /// strict comparison, ties and non-candidates (−∞) included.
+    #[test]
+    fn first_max_is_the_first_strict_maximum() {
+        let mut rng = SplitMix64::new(3);
+        for len in 0..40 {
+            for _ in 0..30 {
+                // few distinct values so that ties are common
+                let g: Vec<f64> = (0..len)
+                    .map(|_| match rng.below(5) {
+                        0 => f64::NEG_INFINITY,
+                        v => v as f64 - 2.0,
+                    })
+                    .collect();
+                let mut want: Option<(usize, f64)> = None;
+                for (i, &v) in g.iter().enumerate() {
+                    if v.is_finite() && want.is_none_or(|(_, b)| v > b) {
+                        want = Some((i, v));
+                    }
+                }
+                assert_eq!(first_max(&g), want, "{g:?}");
+            }
+        }
+        assert_eq!(gain_key(Some(f64::NAN)), f64::NEG_INFINITY);
+        assert_eq!(gain_key(Some(f64::INFINITY)), f64::NEG_INFINITY);
+        assert_eq!(gain_key(None), f64::NEG_INFINITY);
+        assert_eq!(gain_key(Some(-3.0)), -3.0);
     }
 
     /// Naive greedy CART (exhaustive thresholds at every node, recursion) as a reference.
