@@ -479,6 +479,31 @@ fn scratch_pair<'a>(
     }
 }
 
+/// Column sums of sample-major statistics (`out.len()` per sample), each summed in sample
+/// order from 0. One and two statistics accumulate in registers.
+fn sum_stats(labels: &[f64], out: &mut [f64]) {
+    match out.len() {
+        1 => out[0] = labels.iter().fold(0.0, |a, v| a + v),
+        2 => {
+            let (mut a, mut b) = (0.0, 0.0);
+            for c in labels.chunks_exact(2) {
+                a += c[0];
+                b += c[1];
+            }
+            out[0] = a;
+            out[1] = b;
+        }
+        k => {
+            out.iter_mut().for_each(|s| *s = 0.0);
+            for chunk in labels.chunks_exact(k.max(1)) {
+                for (s, v) in out.iter_mut().zip(chunk) {
+                    *s += v;
+                }
+            }
+        }
+    }
+}
+
 /// The build leaf (node index) reached by a row whose bin in feature `f` is `bin_of(f)`.
 fn build_leaf(nodes: &[BNode], bin_of: impl Fn(usize) -> u8) -> usize {
     let mut i = 0;
@@ -498,30 +523,24 @@ fn build_leaf(nodes: &[BNode], bin_of: impl Fn(usize) -> u8) -> usize {
     i
 }
 
-/// Reused buffers of [`Builder::scan_hist_k`]: per non-empty bin the left count, the left
-/// statistics and the bin; the gains of the admissible candidates.
+/// Reused buffers of [`Builder::scan_hist_k`]: per non-empty bin the left count (an exact
+/// integer in an `f64`, as the histogram holds it), the left statistics and the bin; the
+/// gains of the admissible candidates. The per-bin arrays have 256 slots so that an index
+/// masked to a `u8` needs no bounds check.
 struct ScanScratch<const K: usize> {
-    nl: Vec<usize>,
-    left: Vec<[f64; K]>,
-    bin: Vec<u8>,
+    nl: Box<[f64; 256]>,
+    left: Box<[[f64; K]; 256]>,
+    bin: Box<[u8; 256]>,
     gains: Vec<f64>,
 }
 
 impl<const K: usize> ScanScratch<K> {
     fn new() -> Self {
         Self {
-            nl: Vec::new(),
-            left: Vec::new(),
-            bin: Vec::new(),
+            nl: Box::new([0.0; 256]),
+            left: Box::new([[0.0; K]; 256]),
+            bin: Box::new([0; 256]),
             gains: Vec::new(),
-        }
-    }
-    /// Room for `len` candidates in the per-bin buffers.
-    fn reserve(&mut self, len: usize) {
-        if self.nl.len() < len {
-            self.nl.resize(len, 0);
-            self.left.resize(len, [0.0; K]);
-            self.bin.resize(len, 0);
         }
     }
 }
@@ -679,12 +698,7 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
                 }
                 _ => self.allowed.clone(),
             };
-            parent_sums.iter_mut().for_each(|s| *s = 0.0);
-            for chunk in self.labels[w.lo * k..w.hi * k].chunks_exact(k.max(1)) {
-                for (s, v) in parent_sums.iter_mut().zip(chunk) {
-                    *s += v;
-                }
-            }
+            sum_stats(&self.labels[w.lo * k..w.hi * k], &mut parent_sums);
             let min_child = self
                 .params
                 .min_leaf
@@ -881,25 +895,26 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
         let nc = nb.saturating_sub(1);
         let mut par = [0.0; K];
         par.copy_from_slice(parent);
-        scratch.reserve(nc);
-        // pass 1: prefix sums, compacted to the non-empty bins (branch-free write)
+        // pass 1: prefix sums, compacted to the non-empty bins (branch-free write); the
+        // counts stay in f64 like the histogram's (exact small integers)
         let mut left = [0.0; K];
-        let mut nl = 0usize;
+        let mut nl = 0.0f64;
         let mut m = 0usize;
-        for (b, cell) in sec.chunks_exact(stride).take(nc).enumerate() {
-            let c = cell[0] as usize; // exact: counts are small integers
-            nl += c;
+        for (b, cell) in sec.chunks_exact(stride).take(nc.min(255)).enumerate() {
+            nl += cell[0];
             for j in 0..K {
                 left[j] += cell[1 + j];
             }
-            scratch.nl[m] = nl;
-            scratch.left[m] = left;
-            scratch.bin[m] = b as u8;
-            m += usize::from(c != 0);
+            let slot = m & 0xFF; // m <= b < 255
+            scratch.nl[slot] = nl;
+            scratch.left[slot] = left;
+            scratch.bin[slot] = b as u8;
+            m += usize::from(cell[0] != 0.0);
         }
         // admissible candidates: nl grows with the index, so they form one run
-        let lo = scratch.nl[..m].partition_point(|&c| c < min_child);
-        let hi = lo + scratch.nl[lo..m].partition_point(|&c| n.saturating_sub(c) >= min_child);
+        let (nf, mc) = (n as f64, min_child as f64);
+        let lo = scratch.nl[..m].partition_point(|&c| c < mc);
+        let hi = lo + scratch.nl[lo..m].partition_point(|&c| nf - c >= mc);
         // pass 2: gains
         let parent_stats = NodeStats {
             count: n,
@@ -907,6 +922,7 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
         };
         scratch.gains.clear();
         for (&nl, left) in scratch.nl[lo..hi].iter().zip(&scratch.left[lo..hi]) {
+            let nl = nl as usize;
             let mut right = [0.0; K];
             for j in 0..K {
                 right[j] = par[j] - left[j];
