@@ -152,6 +152,8 @@ impl Predict for GbmModel {
 struct GradRule<'a> {
     g: &'a [f64],
     h: &'a [f64],
+    /// Every hessian is exactly 1 (no weights): the hessian sums are the counts.
+    unit_h: bool,
     lambda: f64,
     min_child_weight: f64,
     learning_rate: f64,
@@ -167,6 +169,9 @@ impl SplitRule for GradRule<'_> {
             o[1] = self.h[s as usize];
         }
         true
+    }
+    fn count_statistic(&self) -> Option<usize> {
+        self.unit_h.then_some(1)
     }
     fn split_gain(&self, p: NodeStats<'_>, l: NodeStats<'_>, r: NodeStats<'_>) -> Option<f64> {
         self.split_gain_given(self.parent_term(p), p, l, r)
@@ -325,6 +330,7 @@ impl GradientBoosting {
             let rule = GradRule {
                 g: &g,
                 h: &h,
+                unit_h: w.is_none(),
                 lambda: p.lambda,
                 min_child_weight: p.min_child_weight,
                 learning_rate: p.learning_rate,

@@ -165,6 +165,14 @@ pub trait SplitRule: Sync {
     /// Must be finite, also for an empty slice.
     fn leaf_value(&self, samples: &[u32]) -> f64;
 
+    /// Index of a statistic that is exactly `1.0` for every sample, so that its sums are the
+    /// sample counts (e.g. unit hessians of squared loss). The engine then keeps no separate
+    /// count channel in its histograms. An optimisation only: the counts are the same exact
+    /// integers either way. The default is `None`.
+    fn count_statistic(&self) -> Option<usize> {
+        None
+    }
+
     /// Optional fast path of the split search: the parent-only part of
     /// [`SplitRule::split_gain`], computed once per node before its candidate splits are
     /// scored with [`SplitRule::split_gain_given`]. The default computes nothing.
@@ -449,7 +457,10 @@ struct Builder<'a, R: SplitRule + ?Sized> {
     rule: &'a R,
     params: &'a TreeParams,
     k: usize,
+    /// Histogram cell width: the `k` statistics plus a count unless the rule has one.
     stride: usize,
+    /// Position of the count within a cell (0, or the rule's count statistic).
+    count_at: usize,
     offsets: Vec<usize>,
     total_bins: usize,
     allowed: Vec<usize>,
@@ -615,6 +626,7 @@ pub fn grow_tree<R: SplitRule + ?Sized>(
     }
     offsets.push(total);
     let k = rule.n_stats();
+    let count_stat = rule.count_statistic().filter(|&j| j < k);
     let allowed: Vec<usize> = match opts.features {
         Some(fs) => {
             let mut v: Vec<usize> = fs.iter().copied().filter(|&f| f < p).collect();
@@ -629,7 +641,8 @@ pub fn grow_tree<R: SplitRule + ?Sized>(
         rule,
         params,
         k,
-        stride: k + 1,
+        stride: if count_stat.is_some() { k } else { k + 1 },
+        count_at: count_stat.unwrap_or(0),
         offsets,
         total_bins: total,
         allowed,
@@ -720,12 +733,33 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
             let mut best: Option<Best> = None;
             for &f in &cands {
                 let cand = match (&hist, &sorted) {
-                    (Some(h), _) if k == 2 => {
-                        self.scan_hist_k::<2>(h, f, &parent_sums, pt, n, min_child, &mut scratch2)
-                    }
-                    (Some(h), _) if k == 1 => {
-                        self.scan_hist_k::<1>(h, f, &parent_sums, pt, n, min_child, &mut scratch1)
-                    }
+                    (Some(h), _) if k == 2 && self.stride == 3 => self.scan_hist_k::<2, 3>(
+                        h,
+                        f,
+                        &parent_sums,
+                        pt,
+                        n,
+                        min_child,
+                        &mut scratch2,
+                    ),
+                    (Some(h), _) if k == 2 && self.stride == 2 => self.scan_hist_k::<2, 2>(
+                        h,
+                        f,
+                        &parent_sums,
+                        pt,
+                        n,
+                        min_child,
+                        &mut scratch2,
+                    ),
+                    (Some(h), _) if k == 1 && self.stride == 2 => self.scan_hist_k::<1, 2>(
+                        h,
+                        f,
+                        &parent_sums,
+                        pt,
+                        n,
+                        min_child,
+                        &mut scratch1,
+                    ),
                     (Some(h), _) => self.scan_hist(h, f, &parent_sums, pt, n, min_child),
                     (None, Some(keys)) => {
                         let a = self
@@ -763,7 +797,9 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
             // subtraction pays when building the larger child directly would cost more than
             // one pass over the histogram
             let worth = nl.max(nr) >= SMALL_NODE
-                && 2 * nl.max(nr) * self.allowed.len() >= self.total_bins * self.stride;
+                // (cells counted with a count channel whether or not the histogram has one:
+                // which children are built directly decides the rounding of their sums)
+                && 2 * nl.max(nr) * self.allowed.len() >= self.total_bins * (self.k + 1);
             if subtraction && worth && hist.is_some() {
                 let mut parent = hist.take().expect("checked");
                 let (slo, shi) = if nl <= nr { (w.lo, mid) } else { (mid, w.hi) };
@@ -843,9 +879,16 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
             .collect();
         let samples = &self.samples[lo..hi];
         let labels = &self.labels[lo * k..hi * k];
+        let with_count = stride > k;
         let fill = |(f, sec): &mut (usize, &mut [f64])| {
             let col = self.data.column(*f);
-            if k == 2 {
+            if k == 2 && !with_count {
+                for (&s, l) in samples.iter().zip(labels.chunks_exact(2)) {
+                    let o = col[s as usize] as usize * 2;
+                    sec[o] += l[0];
+                    sec[o + 1] += l[1];
+                }
+            } else if k == 2 {
                 for (&s, l) in samples.iter().zip(labels.chunks_exact(2)) {
                     let o = col[s as usize] as usize * 3;
                     sec[o] += 1.0;
@@ -853,11 +896,14 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
                     sec[o + 2] += l[1];
                 }
             } else {
+                let so = usize::from(with_count);
                 for (pos, &s) in samples.iter().enumerate() {
                     let o = col[s as usize] as usize * stride;
-                    sec[o] += 1.0;
+                    if with_count {
+                        sec[o] += 1.0;
+                    }
                     for c in 0..k {
-                        sec[o + 1 + c] += labels[pos * k + c];
+                        sec[o + so + c] += labels[pos * k + c];
                     }
                 }
             }
@@ -878,7 +924,7 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
     /// the first strict maximum. Same candidates, same arithmetic and the same choice as
     /// scoring each bin in order with [`Builder::consider`].
     #[allow(clippy::too_many_arguments)]
-    fn scan_hist_k<const K: usize>(
+    fn scan_hist_k<const K: usize, const S: usize>(
         &self,
         hist: &[f64],
         f: usize,
@@ -888,8 +934,10 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
         min_child: usize,
         scratch: &mut ScanScratch<K>,
     ) -> Option<Best> {
-        debug_assert_eq!(self.k, K);
-        let stride = K + 1;
+        debug_assert!(self.k == K && self.stride == S && (S == K || S == K + 1));
+        let stride = S;
+        let so = S - K; // statistics start after the count channel, if any
+        let ci = self.count_at;
         let nb = self.offsets[f + 1] - self.offsets[f];
         let sec = &hist[self.offsets[f] * stride..self.offsets[f + 1] * stride];
         let nc = nb.saturating_sub(1);
@@ -901,15 +949,15 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
         let mut nl = 0.0f64;
         let mut m = 0usize;
         for (b, cell) in sec.chunks_exact(stride).take(nc.min(255)).enumerate() {
-            nl += cell[0];
+            nl += cell[ci];
             for j in 0..K {
-                left[j] += cell[1 + j];
+                left[j] += cell[so + j];
             }
             let slot = m & 0xFF; // m <= b < 255
             scratch.nl[slot] = nl;
             scratch.left[slot] = left;
             scratch.bin[slot] = b as u8;
-            m += usize::from(cell[0] != 0.0);
+            m += usize::from(cell[ci] != 0.0);
         }
         // admissible candidates: nl grows with the index, so they form one run
         let (nf, mc) = (n as f64, min_child as f64);
@@ -968,12 +1016,12 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
         let mut best: Option<Best> = None;
         for b in 0..nb.saturating_sub(1) {
             let cell = &sec[b * self.stride..(b + 1) * self.stride];
-            let c = cell[0] as usize; // exact: counts are small integers
+            let c = cell[self.count_at] as usize; // exact: counts are small integers
             if c == 0 {
                 continue;
             }
             nl += c;
-            for (l, v) in left.iter_mut().zip(&cell[1..]) {
+            for (l, v) in left.iter_mut().zip(&cell[self.stride - k..]) {
                 *l += v;
             }
             let nr = n.saturating_sub(nl);

@@ -270,3 +270,26 @@ fn svr_is_invariant_to_feature_scale() {
     let d = cautraj_learn::synthetic::rmse(&a, &b);
     assert!(d < 1e-6, "{d}");
 }
+
+/// Without weights the hessians are exactly 1 and the histograms drop their count channel
+/// (the hessian sums are the counts); unit weights keep the channel. Both must grow the
+/// same ensemble, bit for bit, including with row subsampling and small nodes.
+#[test]
+fn unweighted_gbm_equals_unit_weights_bit_for_bit() {
+    let (x, y) = friedman1(700, 1.0, 21);
+    let p = GbmParams {
+        n_trees: 30,
+        max_depth: 4,
+        min_leaf: 5,
+        subsample: 0.8,
+        seed: 4,
+        ..GbmParams::default()
+    };
+    let a = GradientBoosting::new(p.clone())
+        .fit(x.as_ref(), &y)
+        .unwrap();
+    let b = GradientBoosting::new(p)
+        .fit_weighted(x.as_ref(), &y, &vec![1.0; 700])
+        .unwrap();
+    assert_eq!(a, b);
+}
