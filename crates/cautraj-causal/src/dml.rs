@@ -390,31 +390,38 @@ fn rows_of(x: MatRef<'_>, idx: &[usize]) -> Mat {
     x.select_rows(idx)
 }
 
-/// Out-of-fold R-loss of one (min_leaf, sample_fraction) candidate.
+/// Out-of-fold R-loss of the candidates (`min_leaf[j]`, `fc.sample_fraction`), per row:
+/// fold f is predicted by forests grown on the other folds (one call of
+/// [`CausalForest::fit_leaf_sizes`] per fold: the leaf sizes share the sampling).
 fn oof_r_loss(
     x: MatRef<'_>,
     res: &Residuals,
     fc: &ForestConfig,
+    min_leaf: &[usize],
     k: usize,
     seed: u64,
-) -> Result<Vec<f64>, CausalError> {
+) -> Result<Vec<Vec<f64>>, CausalError> {
     let n = x.nrows();
     let folds = fold_assignment(n, k, seed ^ 0x7E57);
-    let mut losses = vec![0.0; n];
+    let mut losses = vec![vec![0.0; n]; min_leaf.len()];
     for f in 0..k {
         let test: Vec<usize> = (0..n).filter(|&i| folds[i] == f).collect();
         let train: Vec<usize> = (0..n).filter(|&i| folds[i] != f).collect();
         let pick = |v: &[f64], idx: &[usize]| idx.iter().map(|&i| v[i]).collect::<Vec<_>>();
-        let forest = CausalForest::fit(
+        let forests = CausalForest::fit_leaf_sizes(
             rows_of(x, &train).as_ref(),
             &pick(&res.y_res, &train),
             &pick(&res.t_res, &train),
             fc,
+            min_leaf,
             seed.wrapping_add(f as u64),
         )?;
-        let p = forest.predict(rows_of(x, &test).as_ref())?;
-        for (j, &i) in test.iter().enumerate() {
-            losses[i] = (res.y_res[i] - p.theta[j] * res.t_res[i]).powi(2);
+        let xt = rows_of(x, &test);
+        for (forest, loss) in forests.iter().zip(&mut losses) {
+            let p = forest.predict(xt.as_ref())?;
+            for (j, &i) in test.iter().enumerate() {
+                loss[i] = (res.y_res[i] - p.theta[j] * res.t_res[i]).powi(2);
+            }
         }
     }
     Ok(losses)
@@ -448,19 +455,42 @@ pub fn tune_forest(
     if cands.is_empty() {
         return Ok((base.clone(), Vec::new()));
     }
-    let per_row: Vec<(usize, f64, Vec<f64>)> = cands
+    // the candidates of one sample fraction share their forests' sampling: one task per
+    // fraction grows all its leaf sizes together
+    let mut fractions: Vec<f64> = Vec::new();
+    for &(_, sf) in &cands {
+        if !fractions.iter().any(|f| f.to_bits() == sf.to_bits()) {
+            fractions.push(sf);
+        }
+    }
+    let by_fraction: Vec<(Vec<usize>, Vec<Vec<f64>>)> = fractions
         .par_iter()
-        .map(|&(ml, sf)| {
+        .map(|&sf| {
+            let members: Vec<usize> = (0..cands.len())
+                .filter(|&c| cands[c].1.to_bits() == sf.to_bits())
+                .collect();
+            let leaf_sizes: Vec<usize> = members.iter().map(|&c| cands[c].0).collect();
             let fc = ForestConfig {
-                min_leaf: ml,
+                min_leaf: leaf_sizes[0],
                 sample_fraction: sf,
                 n_trees: tune.n_trees.max(1),
                 group_size: 1,
                 ..base.clone()
             };
-            oof_r_loss(x, res, &fc, k, seed).map(|l| (ml, sf, l))
+            oof_r_loss(x, res, &fc, &leaf_sizes, k, seed).map(|l| (members, l))
         })
         .collect::<Result<_, _>>()?;
+    let mut slots: Vec<Option<Vec<f64>>> = vec![None; cands.len()];
+    for (members, losses) in by_fraction {
+        for (c, l) in members.into_iter().zip(losses) {
+            slots[c] = Some(l);
+        }
+    }
+    let per_row: Vec<(usize, f64, Vec<f64>)> = cands
+        .iter()
+        .zip(slots)
+        .map(|(&(ml, sf), l)| (ml, sf, l.expect("every candidate has a fraction")))
+        .collect();
     let scores: Vec<TuneScore> = per_row
         .iter()
         .map(|(ml, sf, l)| TuneScore {
@@ -554,6 +584,24 @@ pub fn forest_fixed(
         sample_fraction: Some(fc.sample_fraction),
         tuning,
     })
+}
+
+/// The doubly robust ATE of [`forest_fixed`] alone (no pointwise variances): the placebo
+/// statistic. Equal, bit for bit, to `forest_fixed(..).ate`.
+pub fn forest_fixed_ate(
+    x: MatRef<'_>,
+    res: &Residuals,
+    fc: &ForestConfig,
+    level: f64,
+    seed: u64,
+) -> Result<f64, CausalError> {
+    let fc = ForestConfig {
+        level,
+        ..fc.clone()
+    };
+    let forest = CausalForest::fit(x, &res.y_res, &res.t_res, &fc, seed)?;
+    let p = forest.predict_oob_theta(x)?;
+    Ok(dr_ate(&p.theta, &p.jacobian, &res.y_res, &res.t_res, level).0)
 }
 
 /// LinearDML final stage: ỹ ≈ T̃ · [1, x]ᵀβ by least squares with a heteroscedasticity-robust

@@ -87,43 +87,56 @@ struct CausalTree {
     /// located by a binary search over a contiguous array instead of a walk down the tree.
     cuts: Vec<f64>,
     interval_moments: Vec<(f64, f64)>,
+    /// Interval of each bin of the forest's bin mapper (one effect modifier only): a value
+    /// `v` lies in interval `#{cuts < v}`, and a cut `c = edge[b_c]` is below `v` exactly
+    /// when `b_c < bin(v)`, so binned rows need no search.
+    bin_interval: Vec<u16>,
 }
 
 impl CausalTree {
-    fn new(tree: Tree, moments: Vec<(f64, f64)>, one_feature: bool) -> Self {
-        /// In-order walk: leaves left to right, a node's threshold between its subtrees.
-        fn walk(tree: &Tree, i: usize, cuts: &mut Vec<f64>, leaves: &mut Vec<usize>) {
+    fn new(tree: Tree, moments: Vec<(f64, f64)>, one_feature_bins: Option<usize>) -> Self {
+        /// In-order walk: leaves left to right, a node's threshold (and bin) between its
+        /// subtrees.
+        fn walk(tree: &Tree, i: usize, cuts: &mut Vec<(f64, u8)>, leaves: &mut Vec<usize>) {
             match &tree.nodes()[i] {
                 Node::Leaf { leaf } => leaves.push(*leaf as usize),
                 Node::Split {
                     threshold,
+                    bin,
                     left,
                     right,
                     ..
                 } => {
                     walk(tree, *left as usize, cuts, leaves);
-                    cuts.push(*threshold);
+                    cuts.push((*threshold, *bin));
                     walk(tree, *right as usize, cuts, leaves);
                 }
             }
         }
         let (mut cuts, mut leaves) = (Vec::new(), Vec::new());
-        if one_feature {
+        if one_feature_bins.is_some() {
             walk(&tree, tree.root(), &mut cuts, &mut leaves);
         }
         // thresholds of a one-feature tree increase left to right; anything else keeps the walk
-        let intervals = one_feature && cuts.windows(2).all(|w| w[0] < w[1]);
-        let interval_moments = if intervals {
-            leaves.iter().map(|&l| moments[l]).collect()
+        let intervals = one_feature_bins.is_some()
+            && cuts.windows(2).all(|w| w[0].0 < w[1].0 && w[0].1 < w[1].1)
+            && cuts.len() < usize::from(u16::MAX);
+        let (interval_moments, bin_interval) = if intervals {
+            let bins = one_feature_bins.unwrap_or(0);
+            let table = (0..bins)
+                .map(|b| cuts.partition_point(|c| usize::from(c.1) < b) as u16)
+                .collect();
+            (leaves.iter().map(|&l| moments[l]).collect(), table)
         } else {
             cuts.clear();
-            Vec::new()
+            (Vec::new(), Vec::new())
         };
         Self {
             tree,
             moments,
-            cuts,
+            cuts: cuts.into_iter().map(|c| c.0).collect(),
             interval_moments,
+            bin_interval,
         }
     }
     fn leaf(&self, x: &[f64]) -> (f64, f64) {
@@ -137,6 +150,15 @@ impl CausalTree {
             return self.interval_moments[k];
         }
         self.moments[self.tree.leaf_of(x)]
+    }
+    /// [`CausalTree::leaf`] of a row given its bin under the forest's mapper (`None` for NaN).
+    fn leaf_binned(&self, bin: Option<u8>, x: &[f64]) -> (f64, f64) {
+        match bin {
+            Some(b) if !self.bin_interval.is_empty() => {
+                self.interval_moments[usize::from(self.bin_interval[usize::from(b)])]
+            }
+            _ => self.leaf(x),
+        }
     }
 }
 
@@ -220,6 +242,8 @@ pub struct CausalForest {
     trees: Vec<CausalTree>,
     /// Per group: which training rows are in its half-sample (for out-of-bag prediction).
     in_half: Vec<Vec<bool>>,
+    /// The bins of X the trees were grown on.
+    mapper: BinMapper,
 }
 
 /// Pointwise forest predictions.
@@ -242,6 +266,23 @@ impl CausalForest {
         cfg: &ForestConfig,
         seed: u64,
     ) -> Result<Self, CausalError> {
+        let mut forests = Self::fit_leaf_sizes(x, y_res, t_res, cfg, &[cfg.min_leaf], seed)?;
+        Ok(forests.pop().expect("one leaf size, one forest"))
+    }
+
+    /// One forest per minimum leaf size in `min_leaf`, all with the settings of `cfg`
+    /// otherwise: each equals, bit for bit, `fit` with that leaf size (the leaf size does
+    /// not enter the sampling), but the binning of X, the half-samples, the subsamples and
+    /// the honesty splits are drawn once and shared — what a tuning grid over leaf sizes
+    /// needs.
+    pub fn fit_leaf_sizes(
+        x: MatRef<'_>,
+        y_res: &[f64],
+        t_res: &[f64],
+        cfg: &ForestConfig,
+        min_leaf: &[usize],
+        seed: u64,
+    ) -> Result<Vec<Self>, CausalError> {
         let n = x.nrows();
         if y_res.len() != n || t_res.len() != n {
             return Err(CausalError::Shape(format!(
@@ -263,7 +304,8 @@ impl CausalForest {
         }
         let g = cfg.group_size.max(1);
         if cfg.n_trees == 0
-            || cfg.min_leaf == 0
+            || min_leaf.is_empty()
+            || min_leaf.contains(&0)
             || !(cfg.sample_fraction > 0.0 && cfg.sample_fraction <= 1.0)
         {
             return Err(CausalError::Config(
@@ -299,22 +341,37 @@ impl CausalForest {
             .mtry
             .unwrap_or_else(|| ((p as f64).sqrt().ceil() as usize + 20).min(p))
             .clamp(1, p);
-        let params = TreeParams {
-            max_depth: cfg.max_depth,
-            min_leaf: cfg.min_leaf,
-            min_split: 2 * cfg.min_leaf,
-            balance: cfg.alpha.clamp(0.0, 0.5),
-            mtry: (mtry < p).then_some(mtry),
-            min_gain: 0.0,
-        };
-        let grower = Grower {
-            mapper: &mapper,
-            data: &binned,
-            rule: &rule,
-            params: &params,
-            cfg,
-        };
-        let built: Vec<(Vec<bool>, Vec<CausalTree>)> = (0..n_groups)
+        let cfgs: Vec<ForestConfig> = min_leaf
+            .iter()
+            .map(|&ml| ForestConfig {
+                min_leaf: ml,
+                ..cfg.clone()
+            })
+            .collect();
+        let params: Vec<TreeParams> = cfgs
+            .iter()
+            .map(|c| TreeParams {
+                max_depth: c.max_depth,
+                min_leaf: c.min_leaf,
+                min_split: 2 * c.min_leaf,
+                balance: c.alpha.clamp(0.0, 0.5),
+                mtry: (mtry < p).then_some(mtry),
+                min_gain: 0.0,
+            })
+            .collect();
+        let growers: Vec<Grower<'_>> = cfgs
+            .iter()
+            .zip(&params)
+            .map(|(c, pr)| Grower {
+                mapper: &mapper,
+                data: &binned,
+                rule: &rule,
+                params: pr,
+                cfg: c,
+            })
+            .collect();
+        // per group: its half-sample mask and, per leaf size, its trees
+        let built: Vec<(Vec<bool>, Vec<Vec<CausalTree>>)> = (0..n_groups)
             .into_par_iter()
             .map(|gi| {
                 let mut r = rng(seed, 0xF0, gi as u64);
@@ -324,32 +381,44 @@ impl CausalForest {
                 for &i in half_rows.iter() {
                     mask[i as usize] = true;
                 }
-                let trees = (0..g)
-                    .map(|ti| {
-                        let mut rt = rng(seed, 0xF1 + gi as u64, ti as u64);
-                        let mut sub: Vec<u32> = half_rows.to_vec();
-                        let (chosen, _) = sub.partial_shuffle(&mut rt, s);
-                        let chosen = chosen.to_vec();
-                        let tseed = rt.random::<u64>();
-                        grower.grow(chosen, &mut rt, tseed)
-                    })
-                    .collect();
+                let mut trees: Vec<Vec<CausalTree>> =
+                    (0..growers.len()).map(|_| Vec::with_capacity(g)).collect();
+                for ti in 0..g {
+                    let mut rt = rng(seed, 0xF1 + gi as u64, ti as u64);
+                    let mut sub: Vec<u32> = half_rows.to_vec();
+                    let (chosen, _) = sub.partial_shuffle(&mut rt, s);
+                    let chosen = chosen.to_vec();
+                    let tseed = rt.random::<u64>();
+                    let (split_rows, est_rows) = growers[0].honest_split(chosen, &mut rt);
+                    for (gr, out) in growers.iter().zip(&mut trees) {
+                        out.push(gr.grow(&split_rows, est_rows.as_deref(), tseed));
+                    }
+                }
                 (mask, trees)
             })
             .collect();
-        let mut trees = Vec::with_capacity(n_groups * g);
         let mut in_half = Vec::with_capacity(n_groups);
+        let mut per_size: Vec<Vec<CausalTree>> = (0..cfgs.len())
+            .map(|_| Vec::with_capacity(n_groups * g))
+            .collect();
         for (m, t) in built {
             in_half.push(m);
-            trees.extend(t);
+            for (dst, src) in per_size.iter_mut().zip(t) {
+                dst.extend(src);
+            }
         }
-        Ok(Self {
-            cfg: cfg.clone(),
-            n_train: n,
-            p: x.ncols(),
-            trees,
-            in_half,
-        })
+        Ok(cfgs
+            .into_iter()
+            .zip(per_size)
+            .map(|(c, trees)| Self {
+                cfg: c,
+                n_train: n,
+                p: x.ncols(),
+                trees,
+                in_half: in_half.clone(),
+                mapper: mapper.clone(),
+            })
+            .collect())
     }
 
     pub fn n_trees(&self) -> usize {
@@ -365,7 +434,7 @@ impl CausalForest {
 
     /// θ(x) with pointwise intervals for new rows (all trees).
     pub fn predict(&self, x: MatRef<'_>) -> Result<ForestPrediction, CausalError> {
-        self.predict_impl(x, false)
+        self.predict_impl(x, false, true)
     }
 
     /// Out-of-bag θ(x_i) for the training rows: row i uses only the groups whose
@@ -378,10 +447,30 @@ impl CausalForest {
                 x.nrows()
             )));
         }
-        self.predict_impl(x, true)
+        self.predict_impl(x, true, true)
     }
 
-    fn predict_impl(&self, x: MatRef<'_>, oob: bool) -> Result<ForestPrediction, CausalError> {
+    /// [`CausalForest::predict_oob`] without the little-bag variances: θ and the Jacobian
+    /// only (bit-identical to those of `predict_oob`; `se` is zero and the intervals are
+    /// points). What a statistic of θ alone needs, e.g. the doubly robust ATE of a placebo
+    /// refit.
+    pub fn predict_oob_theta(&self, x: MatRef<'_>) -> Result<ForestPrediction, CausalError> {
+        if x.nrows() != self.n_train {
+            return Err(CausalError::Shape(format!(
+                "out-of-bag prediction needs the {} training rows, got {}",
+                self.n_train,
+                x.nrows()
+            )));
+        }
+        self.predict_impl(x, true, false)
+    }
+
+    fn predict_impl(
+        &self,
+        x: MatRef<'_>,
+        oob: bool,
+        variance: bool,
+    ) -> Result<ForestPrediction, CausalError> {
         if x.ncols() != self.p {
             return Err(CausalError::Shape(format!(
                 "forest fitted on {} columns, got {}",
@@ -400,9 +489,16 @@ impl CausalForest {
             .flat_map_iter(|c| {
                 let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(x.nrows()));
                 let mut leaf = vec![(0.0, 0.0); (hi - lo) * nt];
+                // one effect modifier: bin the chunk's rows once, trees look their bins up
+                let bins: Vec<Option<u8>> = (lo..hi)
+                    .map(|i| {
+                        let v = x.row(i)[0];
+                        (self.p == 1 && !v.is_nan()).then(|| self.mapper.bin_of(0, v))
+                    })
+                    .collect();
                 for (ti, t) in self.trees.iter().enumerate() {
                     for i in lo..hi {
-                        leaf[(i - lo) * nt + ti] = t.leaf(x.row(i));
+                        leaf[(i - lo) * nt + ti] = t.leaf_binned(bins[i - lo], x.row(i));
                     }
                 }
                 let mut stats: Vec<(f64, f64)> = Vec::with_capacity(nt);
@@ -428,7 +524,7 @@ impl CausalForest {
                         let bbar = stats.iter().map(|s| s.1).sum::<f64>() / m;
                         let bbar = bbar.max(1e-300);
                         let theta = abar / bbar;
-                        let var = if g > 1 && groups >= 2 {
+                        let var = if variance && g > 1 && groups >= 2 {
                             little_bag_variance(&stats, g, theta) / (bbar * bbar)
                         } else {
                             0.0
@@ -487,10 +583,15 @@ struct Grower<'a> {
 }
 
 impl Grower<'_> {
-    /// One honest tree on the subsample `sub`: a random `honesty_fraction` of it chooses the
-    /// splits, the rest populates the leaves (all of it does both without honesty).
-    fn grow(&self, mut sub: Vec<u32>, r: &mut rand_chacha::ChaCha8Rng, tseed: u64) -> CausalTree {
-        let (split_rows, est_rows) = if self.cfg.honesty {
+    /// Splits a tree's subsample `sub` for honesty: a random `honesty_fraction` of it
+    /// chooses the splits, the rest populates the leaves (all of it does both without
+    /// honesty).
+    fn honest_split(
+        &self,
+        mut sub: Vec<u32>,
+        r: &mut rand_chacha::ChaCha8Rng,
+    ) -> (Vec<u32>, Option<Vec<u32>>) {
+        if self.cfg.honesty {
             sub.shuffle(r);
             let k = ((sub.len() as f64 * self.cfg.honesty_fraction).round() as usize)
                 .clamp(1, sub.len() - 1);
@@ -498,16 +599,21 @@ impl Grower<'_> {
             (sub, Some(est))
         } else {
             (sub, None)
-        };
+        }
+    }
+
+    /// One honest tree: splits chosen on `split_rows`, leaves populated by `est_rows`
+    /// (by `split_rows` without honesty).
+    fn grow(&self, split_rows: &[u32], est_rows: Option<&[u32]>, tseed: u64) -> CausalTree {
         let tree = grow_tree(
             self.mapper,
             self.data,
             self.rule,
-            &split_rows,
+            split_rows,
             self.params,
             &GrowOptions {
                 features: None,
-                estimation: est_rows.as_deref(),
+                estimation: est_rows,
                 keep_leaf_samples: true,
             },
             &mut SplitMix64::new(tseed),
@@ -518,7 +624,7 @@ impl Grower<'_> {
         CausalTree::new(
             tree.without_leaf_samples(),
             moments,
-            self.data.n_features() == 1,
+            (self.data.n_features() == 1).then(|| self.data.n_bins(0)),
         )
     }
 }

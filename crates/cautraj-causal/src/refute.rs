@@ -12,7 +12,7 @@ use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::dml::{Residuals, cross_fit_mean, forest_fixed, linear_final};
+use crate::dml::{Residuals, cross_fit_mean, forest_fixed_ate, linear_final};
 use crate::error::CausalError;
 use crate::forest::ForestConfig;
 use crate::gps::{GpsConfig, gps_ate_many};
@@ -179,13 +179,12 @@ pub fn dml_placebo(
                 t_hat: th,
                 ..res.clone()
             };
-            let fit = match stage {
+            match stage {
                 PlaceboStage::Forest(fc) => {
-                    forest_fixed(x, &pres, fc, level, seed ^ (r as u64 + 1), Vec::new())?
+                    forest_fixed_ate(x, &pres, fc, level, seed ^ (r as u64 + 1))
                 }
-                PlaceboStage::Linear => linear_final(x, &pres, level)?,
-            };
-            Ok(fit.ate)
+                PlaceboStage::Linear => Ok(linear_final(x, &pres, level)?.ate),
+            }
         })
         .collect()
 }
