@@ -769,6 +769,21 @@ mod tests {
     }
 
     #[test]
+    fn placebo_statistic_equals_the_full_fit_ate() {
+        let (x, f, y, t, _) = plm(400, 6);
+        let ridge = RegressorNuisance(Ridge { lambda: 1e-3 }, "ridge");
+        let res = residualise(&y, &t, f.as_ref(), &ridge, &ridge, 5, 1).unwrap();
+        let fc = ForestConfig {
+            n_trees: 40,
+            min_leaf: 10,
+            ..ForestConfig::default()
+        };
+        let full = forest_fixed(x.as_ref(), &res, &fc, 0.9, 7, Vec::new()).unwrap();
+        let ate = forest_fixed_ate(x.as_ref(), &res, &fc, 0.9, 7).unwrap();
+        assert_eq!(full.ate.to_bits(), ate.to_bits());
+    }
+
+    #[test]
     fn cross_fit_mean_excludes_own_fold() {
         let v = vec![1.0, 2.0, 3.0, 4.0];
         let m = cross_fit_mean(&v, &[0, 0, 1, 1], 2);

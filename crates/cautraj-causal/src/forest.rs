@@ -702,6 +702,65 @@ mod tests {
         assert_eq!(f, f2);
     }
 
+    /// The leaf sizes of a tuning grid grown together equal separate fits bit for bit; the
+    /// variance-free out-of-bag prediction has the same θ and Jacobian; a one-feature tree
+    /// finds the same interval from a row's bin as from its raw value.
+    #[test]
+    fn shared_sampling_and_bin_lookups_change_nothing() {
+        let mut r = rng(4, 9, 1);
+        let n = 600;
+        let mut x = Mat::zeros(n, 1);
+        let (mut y, mut t) = (Vec::new(), Vec::new());
+        for i in 0..n {
+            // a coarse grid: ties and empty bins
+            let x0 = (r.random::<f64>() * 40.0).floor() / 4.0;
+            x.set(i, 0, x0);
+            let ti: f64 = StandardNormal.sample(&mut r);
+            let e: f64 = StandardNormal.sample(&mut r);
+            t.push(ti);
+            y.push((1.0 + (x0 > 5.0) as u8 as f64) * ti + 0.5 * e);
+        }
+        let cfg = ForestConfig {
+            n_trees: 20,
+            ..ForestConfig::default()
+        };
+        let sizes = [5, 20, 50];
+        let many = CausalForest::fit_leaf_sizes(x.as_ref(), &y, &t, &cfg, &sizes, 3).unwrap();
+        for (f, &ml) in many.iter().zip(&sizes) {
+            let one = CausalForest::fit(
+                x.as_ref(),
+                &y,
+                &t,
+                &ForestConfig {
+                    min_leaf: ml,
+                    ..cfg.clone()
+                },
+                3,
+            )
+            .unwrap();
+            assert_eq!(f, &one);
+        }
+        let f = &many[0];
+        let full = f.predict_oob(x.as_ref()).unwrap();
+        let lean = f.predict_oob_theta(x.as_ref()).unwrap();
+        assert_eq!(full.theta, lean.theta);
+        assert_eq!(full.jacobian, lean.jacobian);
+        assert!(full.se.iter().any(|s| *s > 0.0));
+        // bins against raw values, including values between, on and beyond the edges
+        assert!(f.trees.iter().all(|tr| !tr.bin_interval.is_empty()));
+        let probes = (-8..=48)
+            .map(|k| k as f64 / 4.0 - 0.125)
+            .chain([0.0, 2.5, 1e9, -1e9]);
+        for v in probes {
+            let b = Some(f.mapper.bin_of(0, v));
+            for tr in &f.trees {
+                assert_eq!(tr.leaf_binned(b, &[v]), tr.leaf(&[v]), "value {v}");
+            }
+        }
+        let nan = [f64::NAN];
+        assert_eq!(f.trees[0].leaf_binned(None, &nan), f.trees[0].leaf(&nan));
+    }
+
     #[test]
     fn intervals_cover_on_repeated_draws() {
         // constant effect θ = 0.5: the pointwise interval at a fixed probe covers it in
