@@ -343,16 +343,26 @@ impl GradientBoosting {
                 &tree_params,
                 &GrowOptions {
                     features: feats.as_deref(),
-                    ..GrowOptions::default()
+                    estimation: None,
+                    keep_leaf_samples: true,
                 },
                 &mut rng,
             );
+            // the rows the tree was grown on already sit in their leaves (the engine's
+            // partition is the routing rule); only the others walk down the tree
             let vals = tree.leaf_values();
-            pred.par_iter_mut()
-                .enumerate()
-                .with_min_len(1024)
-                .for_each(|(i, pi)| *pi += vals[tree.leaf_of_binned(&data, i)]);
-            trees.push(tree);
+            for (l, &v) in vals.iter().enumerate() {
+                for &s in tree.leaf_samples(l) {
+                    pred[s as usize] += v;
+                    mark[s as usize] = true;
+                }
+            }
+            for (i, (pi, seen)) in pred.iter_mut().zip(&mut mark).enumerate() {
+                if !std::mem::take(seen) {
+                    *pi += vals[tree.leaf_of_binned(&data, i)];
+                }
+            }
+            trees.push(tree.without_leaf_samples());
             if let Some(es) = &p.early_stopping
                 && !valid.is_empty()
             {
