@@ -152,6 +152,8 @@ impl Predict for GbmModel {
 struct GradRule<'a> {
     g: &'a [f64],
     h: &'a [f64],
+    /// Every hessian is exactly 1 (no weights): the hessian sums are the counts.
+    unit_h: bool,
     lambda: f64,
     min_child_weight: f64,
     learning_rate: f64,
@@ -167,6 +169,9 @@ impl SplitRule for GradRule<'_> {
             o[1] = self.h[s as usize];
         }
         true
+    }
+    fn count_statistic(&self) -> Option<usize> {
+        self.unit_h.then_some(1)
     }
     fn split_gain(&self, p: NodeStats<'_>, l: NodeStats<'_>, r: NodeStats<'_>) -> Option<f64> {
         self.split_gain_given(self.parent_term(p), p, l, r)
@@ -325,6 +330,7 @@ impl GradientBoosting {
             let rule = GradRule {
                 g: &g,
                 h: &h,
+                unit_h: w.is_none(),
                 lambda: p.lambda,
                 min_child_weight: p.min_child_weight,
                 learning_rate: p.learning_rate,
@@ -337,16 +343,26 @@ impl GradientBoosting {
                 &tree_params,
                 &GrowOptions {
                     features: feats.as_deref(),
-                    ..GrowOptions::default()
+                    estimation: None,
+                    keep_leaf_samples: true,
                 },
                 &mut rng,
             );
+            // the rows the tree was grown on already sit in their leaves (the engine's
+            // partition is the routing rule); only the others walk down the tree
             let vals = tree.leaf_values();
-            pred.par_iter_mut()
-                .enumerate()
-                .with_min_len(1024)
-                .for_each(|(i, pi)| *pi += vals[tree.leaf_of_binned(&data, i)]);
-            trees.push(tree);
+            for (l, &v) in vals.iter().enumerate() {
+                for &s in tree.leaf_samples(l) {
+                    pred[s as usize] += v;
+                    mark[s as usize] = true;
+                }
+            }
+            for (i, (pi, seen)) in pred.iter_mut().zip(&mut mark).enumerate() {
+                if !std::mem::take(seen) {
+                    *pi += vals[tree.leaf_of_binned(&data, i)];
+                }
+            }
+            trees.push(tree.without_leaf_samples());
             if let Some(es) = &p.early_stopping
                 && !valid.is_empty()
             {

@@ -165,6 +165,14 @@ pub trait SplitRule: Sync {
     /// Must be finite, also for an empty slice.
     fn leaf_value(&self, samples: &[u32]) -> f64;
 
+    /// Index of a statistic that is exactly `1.0` for every sample, so that its sums are the
+    /// sample counts (e.g. unit hessians of squared loss). The engine then keeps no separate
+    /// count channel in its histograms. An optimisation only: the counts are the same exact
+    /// integers either way. The default is `None`.
+    fn count_statistic(&self) -> Option<usize> {
+        None
+    }
+
     /// Optional fast path of the split search: the parent-only part of
     /// [`SplitRule::split_gain`], computed once per node before its candidate splits are
     /// scored with [`SplitRule::split_gain_given`]. The default computes nothing.
@@ -449,7 +457,10 @@ struct Builder<'a, R: SplitRule + ?Sized> {
     rule: &'a R,
     params: &'a TreeParams,
     k: usize,
+    /// Histogram cell width: the `k` statistics plus a count unless the rule has one.
     stride: usize,
+    /// Position of the count within a cell (0, or the rule's count statistic).
+    count_at: usize,
     offsets: Vec<usize>,
     total_bins: usize,
     allowed: Vec<usize>,
@@ -476,6 +487,115 @@ fn scratch_pair<'a>(
         *lv = vec![0.0; k];
         *rv = vec![0.0; k];
         (lv.as_mut_slice(), rv.as_mut_slice())
+    }
+}
+
+/// Column sums of sample-major statistics (`out.len()` per sample), each summed in sample
+/// order from 0. One and two statistics accumulate in registers.
+fn sum_stats(labels: &[f64], out: &mut [f64]) {
+    match out.len() {
+        1 => out[0] = labels.iter().fold(0.0, |a, v| a + v),
+        2 => {
+            let (mut a, mut b) = (0.0, 0.0);
+            for c in labels.chunks_exact(2) {
+                a += c[0];
+                b += c[1];
+            }
+            out[0] = a;
+            out[1] = b;
+        }
+        k => {
+            out.iter_mut().for_each(|s| *s = 0.0);
+            for chunk in labels.chunks_exact(k.max(1)) {
+                for (s, v) in out.iter_mut().zip(chunk) {
+                    *s += v;
+                }
+            }
+        }
+    }
+}
+
+/// The build leaf (node index) reached by a row whose bin in feature `f` is `bin_of(f)`.
+fn build_leaf(nodes: &[BNode], bin_of: impl Fn(usize) -> u8) -> usize {
+    let mut i = 0;
+    while let BNode::Split {
+        feature,
+        bin,
+        left,
+        right,
+    } = &nodes[i]
+    {
+        i = if bin_of(*feature) <= *bin {
+            *left
+        } else {
+            *right
+        };
+    }
+    i
+}
+
+/// Reused buffers of [`Builder::scan_hist_k`]: per non-empty bin the left count (an exact
+/// integer in an `f64`, as the histogram holds it), the left statistics and the bin; the
+/// gains of the admissible candidates. The per-bin arrays have 256 slots so that an index
+/// masked to a `u8` needs no bounds check.
+struct ScanScratch<const K: usize> {
+    nl: Box<[f64; 256]>,
+    left: Box<[[f64; K]; 256]>,
+    bin: Box<[u8; 256]>,
+    gains: Vec<f64>,
+}
+
+impl<const K: usize> ScanScratch<K> {
+    fn new() -> Self {
+        Self {
+            nl: Box::new([0.0; 256]),
+            left: Box::new([[0.0; K]; 256]),
+            bin: Box::new([0; 256]),
+            gains: Vec::new(),
+        }
+    }
+}
+
+/// Index and value of the first maximum of `gains` (strictly larger than every earlier
+/// value), `None` when every value is −∞. Callers store inadmissible and non-finite gains
+/// as −∞, so this is the first finite maximum. Four interleaved lanes keep the comparisons
+/// independent; each lane keeps its first maximum and ties between lanes go to the lowest
+/// index, which is the first maximum of the whole slice.
+fn first_max(gains: &[f64]) -> Option<(usize, f64)> {
+    const L: usize = 4;
+    let mut bv = [f64::NEG_INFINITY; L];
+    let mut bi = [usize::MAX; L];
+    let chunks = gains.chunks_exact(L);
+    let rest = chunks.remainder();
+    for (c, chunk) in chunks.enumerate() {
+        for l in 0..L {
+            let g = chunk[l];
+            let take = g > bv[l];
+            bv[l] = if take { g } else { bv[l] };
+            bi[l] = if take { c * L + l } else { bi[l] };
+        }
+    }
+    let base = gains.len() - rest.len();
+    for (l, &g) in rest.iter().enumerate() {
+        if g > bv[l] {
+            bv[l] = g;
+            bi[l] = base + l;
+        }
+    }
+    let mut best: Option<(usize, f64)> = None;
+    for l in 0..L {
+        if bi[l] != usize::MAX && best.is_none_or(|(i, v)| bv[l] > v || (bv[l] == v && bi[l] < i)) {
+            best = Some((bi[l], bv[l]));
+        }
+    }
+    best
+}
+
+/// A gain as [`first_max`] expects it: inadmissible (`None`) and non-finite gains become −∞.
+fn gain_key(g: Option<f64>) -> f64 {
+    match g {
+        Some(v) if v.is_finite() => v,
+        _ => f64::NEG_INFINITY,
     }
 }
 
@@ -506,6 +626,7 @@ pub fn grow_tree<R: SplitRule + ?Sized>(
     }
     offsets.push(total);
     let k = rule.n_stats();
+    let count_stat = rule.count_statistic().filter(|&j| j < k);
     let allowed: Vec<usize> = match opts.features {
         Some(fs) => {
             let mut v: Vec<usize> = fs.iter().copied().filter(|&f| f < p).collect();
@@ -520,7 +641,8 @@ pub fn grow_tree<R: SplitRule + ?Sized>(
         rule,
         params,
         k,
-        stride: k + 1,
+        stride: if count_stat.is_some() { k } else { k + 1 },
+        count_at: count_stat.unwrap_or(0),
         offsets,
         total_bins: total,
         allowed,
@@ -560,6 +682,7 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
             sorted: None,
         }];
         let mut parent_sums = vec![0.0; self.k];
+        let (mut scratch1, mut scratch2) = (ScanScratch::<1>::new(), ScanScratch::<2>::new());
         while let Some(w) = stack.pop() {
             let n = w.hi - w.lo;
             let leaf = BNode::Leaf { lo: w.lo, hi: w.hi };
@@ -588,12 +711,7 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
                 }
                 _ => self.allowed.clone(),
             };
-            parent_sums.iter_mut().for_each(|s| *s = 0.0);
-            for chunk in self.labels[w.lo * k..w.hi * k].chunks_exact(k.max(1)) {
-                for (s, v) in parent_sums.iter_mut().zip(chunk) {
-                    *s += v;
-                }
-            }
+            sum_stats(&self.labels[w.lo * k..w.hi * k], &mut parent_sums);
             let min_child = self
                 .params
                 .min_leaf
@@ -615,12 +733,33 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
             let mut best: Option<Best> = None;
             for &f in &cands {
                 let cand = match (&hist, &sorted) {
-                    (Some(h), _) if k == 2 => {
-                        self.scan_hist_k::<2>(h, f, &parent_sums, pt, n, min_child)
-                    }
-                    (Some(h), _) if k == 1 => {
-                        self.scan_hist_k::<1>(h, f, &parent_sums, pt, n, min_child)
-                    }
+                    (Some(h), _) if k == 2 && self.stride == 3 => self.scan_hist_k::<2, 3>(
+                        h,
+                        f,
+                        &parent_sums,
+                        pt,
+                        n,
+                        min_child,
+                        &mut scratch2,
+                    ),
+                    (Some(h), _) if k == 2 && self.stride == 2 => self.scan_hist_k::<2, 2>(
+                        h,
+                        f,
+                        &parent_sums,
+                        pt,
+                        n,
+                        min_child,
+                        &mut scratch2,
+                    ),
+                    (Some(h), _) if k == 1 && self.stride == 2 => self.scan_hist_k::<1, 2>(
+                        h,
+                        f,
+                        &parent_sums,
+                        pt,
+                        n,
+                        min_child,
+                        &mut scratch1,
+                    ),
                     (Some(h), _) => self.scan_hist(h, f, &parent_sums, pt, n, min_child),
                     (None, Some(keys)) => {
                         let a = self
@@ -644,7 +783,7 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
                 }
                 continue;
             };
-            let mid = self.partition(w.lo, w.hi, best.feature, best.bin);
+            let mid = self.partition(w.lo, w.hi, best.feature, best.bin, sorted.is_some());
             let (nl, nr) = (mid - w.lo, w.hi - mid);
             let (mut hl, mut hr) = (None, None);
             let (mut sl, mut sr) = (None, None);
@@ -658,7 +797,9 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
             // subtraction pays when building the larger child directly would cost more than
             // one pass over the histogram
             let worth = nl.max(nr) >= SMALL_NODE
-                && 2 * nl.max(nr) * self.allowed.len() >= self.total_bins * self.stride;
+                // (cells counted with a count channel whether or not the histogram has one:
+                // which children are built directly decides the rounding of their sums)
+                && 2 * nl.max(nr) * self.allowed.len() >= self.total_bins * (self.k + 1);
             if subtraction && worth && hist.is_some() {
                 let mut parent = hist.take().expect("checked");
                 let (slo, shi) = if nl <= nr { (w.lo, mid) } else { (mid, w.hi) };
@@ -738,9 +879,16 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
             .collect();
         let samples = &self.samples[lo..hi];
         let labels = &self.labels[lo * k..hi * k];
+        let with_count = stride > k;
         let fill = |(f, sec): &mut (usize, &mut [f64])| {
             let col = self.data.column(*f);
-            if k == 2 {
+            if k == 2 && !with_count {
+                for (&s, l) in samples.iter().zip(labels.chunks_exact(2)) {
+                    let o = col[s as usize] as usize * 2;
+                    sec[o] += l[0];
+                    sec[o + 1] += l[1];
+                }
+            } else if k == 2 {
                 for (&s, l) in samples.iter().zip(labels.chunks_exact(2)) {
                     let o = col[s as usize] as usize * 3;
                     sec[o] += 1.0;
@@ -748,11 +896,14 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
                     sec[o + 2] += l[1];
                 }
             } else {
+                let so = usize::from(with_count);
                 for (pos, &s) in samples.iter().enumerate() {
                     let o = col[s as usize] as usize * stride;
-                    sec[o] += 1.0;
+                    if with_count {
+                        sec[o] += 1.0;
+                    }
                     for c in 0..k {
-                        sec[o + 1 + c] += labels[pos * k + c];
+                        sec[o + so + c] += labels[pos * k + c];
                     }
                 }
             }
@@ -765,8 +916,15 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
         hist
     }
 
-    /// [`Builder::scan_hist`] for a fixed number of statistics (no scratch slices).
-    fn scan_hist_k<const K: usize>(
+    /// [`Builder::scan_hist`] for a fixed number of statistics, in three branch-light
+    /// passes: prefix sums over the bins, kept only at non-empty bins (an empty bin repeats
+    /// the previous candidate exactly, and an equal gain never replaces the best under the
+    /// strict comparison, so skipping it changes nothing); the gains of the admissible
+    /// candidates (no loop-carried work but the index, so consecutive divisions overlap);
+    /// the first strict maximum. Same candidates, same arithmetic and the same choice as
+    /// scoring each bin in order with [`Builder::consider`].
+    #[allow(clippy::too_many_arguments)]
+    fn scan_hist_k<const K: usize, const S: usize>(
         &self,
         hist: &[f64],
         f: usize,
@@ -774,41 +932,69 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
         pt: f64,
         n: usize,
         min_child: usize,
+        scratch: &mut ScanScratch<K>,
     ) -> Option<Best> {
-        debug_assert_eq!(self.k, K);
-        let stride = K + 1;
+        debug_assert!(self.k == K && self.stride == S && (S == K || S == K + 1));
+        let stride = S;
+        let so = S - K; // statistics start after the count channel, if any
+        let ci = self.count_at;
         let nb = self.offsets[f + 1] - self.offsets[f];
         let sec = &hist[self.offsets[f] * stride..self.offsets[f + 1] * stride];
+        let nc = nb.saturating_sub(1);
         let mut par = [0.0; K];
         par.copy_from_slice(parent);
-        let (mut left, mut right) = ([0.0; K], [0.0; K]);
-        let mut nl = 0usize;
-        let mut best: Option<Best> = None;
-        for (b, cell) in sec
-            .chunks_exact(stride)
-            .take(nb.saturating_sub(1))
-            .enumerate()
-        {
-            // no branch on empty bins (frequent and unpredictable in small nodes): an empty
-            // bin adds exact zeros and repeats the previous candidate, whose equal gain never
-            // replaces the best (strict comparison)
-            nl += cell[0] as usize; // exact: counts are small integers
+        // pass 1: prefix sums, compacted to the non-empty bins (branch-free write); the
+        // counts stay in f64 like the histogram's (exact small integers)
+        let mut left = [0.0; K];
+        let mut nl = 0.0f64;
+        let mut m = 0usize;
+        for (b, cell) in sec.chunks_exact(stride).take(nc.min(255)).enumerate() {
+            nl += cell[ci];
             for j in 0..K {
-                left[j] += cell[1 + j];
+                left[j] += cell[so + j];
             }
-            let nr = n.saturating_sub(nl);
-            if nl < min_child {
-                continue;
-            }
-            if nr < min_child {
-                break;
-            }
+            let slot = m & 0xFF; // m <= b < 255
+            scratch.nl[slot] = nl;
+            scratch.left[slot] = left;
+            scratch.bin[slot] = b as u8;
+            m += usize::from(cell[ci] != 0.0);
+        }
+        // admissible candidates: nl grows with the index, so they form one run
+        let (nf, mc) = (n as f64, min_child as f64);
+        let lo = scratch.nl[..m].partition_point(|&c| c < mc);
+        let hi = lo + scratch.nl[lo..m].partition_point(|&c| nf - c >= mc);
+        // pass 2: gains
+        let parent_stats = NodeStats {
+            count: n,
+            sums: &par,
+        };
+        scratch.gains.clear();
+        for (&nl, left) in scratch.nl[lo..hi].iter().zip(&scratch.left[lo..hi]) {
+            let nl = nl as usize;
+            let mut right = [0.0; K];
             for j in 0..K {
                 right[j] = par[j] - left[j];
             }
-            self.consider(&mut best, f, b as u8, pt, &par, n, &left, nl, &right, nr);
+            let g = self.rule.split_gain_given(
+                pt,
+                parent_stats,
+                NodeStats {
+                    count: nl,
+                    sums: left,
+                },
+                NodeStats {
+                    count: n - nl,
+                    sums: &right,
+                },
+            );
+            scratch.gains.push(gain_key(g));
         }
-        best
+        // pass 3: the first maximum
+        first_max(&scratch.gains).map(|(i, gain)| Best {
+            gain,
+            feature: f,
+            bin: scratch.bin[lo + i],
+        })
     }
 
     fn scan_hist(
@@ -830,12 +1016,12 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
         let mut best: Option<Best> = None;
         for b in 0..nb.saturating_sub(1) {
             let cell = &sec[b * self.stride..(b + 1) * self.stride];
-            let c = cell[0] as usize; // exact: counts are small integers
+            let c = cell[self.count_at] as usize; // exact: counts are small integers
             if c == 0 {
                 continue;
             }
             nl += c;
-            for (l, v) in left.iter_mut().zip(&cell[1..]) {
+            for (l, v) in left.iter_mut().zip(&cell[self.stride - k..]) {
                 *l += v;
             }
             let nr = n.saturating_sub(nl);
@@ -991,34 +1177,45 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
     }
 
     /// Stable partition of `lo..hi` by `bin(feature) <= bin`; returns the split position.
-    fn partition(&mut self, lo: usize, hi: usize, feature: usize, bin: u8) -> usize {
+    /// With `track`, `newpos` receives every entry's new position (what [`Builder::split_keys`]
+    /// needs). Branch-free: each entry is written both to the next left slot (in place, never
+    /// ahead of the read position) and to the next right slot of the scratch buffers, and
+    /// only the matching cursor advances.
+    fn partition(&mut self, lo: usize, hi: usize, feature: usize, bin: u8, track: bool) -> usize {
         let k = self.k;
         let col = self.data.column(feature);
+        let n = hi - lo;
         self.scratch_s.clear();
+        self.scratch_s.resize(n, 0);
         self.scratch_l.clear();
+        self.scratch_l.resize(n * k, 0.0);
         self.newpos.clear();
         let mut w = lo;
+        let mut r = 0usize;
         for pos in lo..hi {
             let s = self.samples[pos];
-            if col[s as usize] <= bin {
-                self.samples[w] = s;
-                self.labels.copy_within(pos * k..pos * k + k, w * k);
-                self.newpos.push(w as u32);
-                w += 1;
-            } else {
-                self.newpos.push(RIGHT | self.scratch_s.len() as u32);
-                self.scratch_s.push(s);
-                self.scratch_l
-                    .extend_from_slice(&self.labels[pos * k..pos * k + k]);
+            let left = col[s as usize] <= bin;
+            self.samples[w] = s;
+            self.scratch_s[r] = s;
+            for c in 0..k {
+                let v = self.labels[pos * k + c];
+                self.labels[w * k + c] = v;
+                self.scratch_l[r * k + c] = v;
             }
+            if track {
+                self.newpos
+                    .push(if left { w as u32 } else { RIGHT | r as u32 });
+            }
+            w += usize::from(left);
+            r += usize::from(!left);
         }
         for np in &mut self.newpos {
             if *np & RIGHT != 0 {
                 *np = (*np & !RIGHT) + w as u32;
             }
         }
-        self.samples[w..hi].copy_from_slice(&self.scratch_s);
-        self.labels[w * k..hi * k].copy_from_slice(&self.scratch_l);
+        self.samples[w..hi].copy_from_slice(&self.scratch_s[..r]);
+        self.labels[w * k..hi * k].copy_from_slice(&self.scratch_l[..r * k]);
         w
     }
 
@@ -1036,26 +1233,21 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
                 &self.samples
             }
             Some(est) => {
-                let leaf_of: Vec<usize> = est
-                    .iter()
-                    .map(|&s| {
-                        let mut i = 0;
-                        while let BNode::Split {
-                            feature,
-                            bin,
-                            left,
-                            right,
-                        } = &self.nodes[i]
-                        {
-                            i = if self.data.get(s as usize, *feature) <= *bin {
-                                *left
-                            } else {
-                                *right
-                            };
-                        }
-                        i
-                    })
-                    .collect();
+                // the build leaf of a row depends on its bins only: walk the tree once per
+                // bin when there is a single feature, once per row otherwise
+                let leaf_of: Vec<usize> = if self.data.n_features() == 1 {
+                    let table: Vec<usize> = (0..self.data.n_bins(0))
+                        .map(|b| build_leaf(&self.nodes, |_| b as u8))
+                        .collect();
+                    let col = self.data.column(0);
+                    est.iter()
+                        .map(|&s| table[col[s as usize] as usize])
+                        .collect()
+                } else {
+                    est.iter()
+                        .map(|&s| build_leaf(&self.nodes, |f| self.data.get(s as usize, f)))
+                        .collect()
+                };
                 let mut counts = vec![0usize; self.nodes.len() + 1];
                 for &l in &leaf_of {
                     counts[l + 1] += 1;
@@ -1284,6 +1476,35 @@ mod tests {
             );
             assert_eq!(tree.n_leaves(), 2);
         }
+    }
+
+    /// The four-lane first maximum equals a plain left-to-right scan with the engine's
+    /// strict comparison, ties and non-candidates (−∞) included.
+    #[test]
+    fn first_max_is_the_first_strict_maximum() {
+        let mut rng = SplitMix64::new(3);
+        for len in 0..40 {
+            for _ in 0..30 {
+                // few distinct values so that ties are common
+                let g: Vec<f64> = (0..len)
+                    .map(|_| match rng.below(5) {
+                        0 => f64::NEG_INFINITY,
+                        v => v as f64 - 2.0,
+                    })
+                    .collect();
+                let mut want: Option<(usize, f64)> = None;
+                for (i, &v) in g.iter().enumerate() {
+                    if v.is_finite() && want.is_none_or(|(_, b)| v > b) {
+                        want = Some((i, v));
+                    }
+                }
+                assert_eq!(first_max(&g), want, "{g:?}");
+            }
+        }
+        assert_eq!(gain_key(Some(f64::NAN)), f64::NEG_INFINITY);
+        assert_eq!(gain_key(Some(f64::INFINITY)), f64::NEG_INFINITY);
+        assert_eq!(gain_key(None), f64::NEG_INFINITY);
+        assert_eq!(gain_key(Some(-3.0)), -3.0);
     }
 
     /// Naive greedy CART (exhaustive thresholds at every node, recursion) as a reference.
