@@ -23,11 +23,20 @@ fn run() -> Result<()> {
             let root = workspace_root();
             let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
             let t0 = std::time::Instant::now();
-            let status = Command::new(&cargo)
+            let mut build = Command::new(&cargo);
+            build
                 .current_dir(&root)
-                .args(["build", "--release", "--package", "cautraj"])
-                .status()
-                .context("cannot run cargo")?;
+                .args(["build", "--release", "--package", "cautraj"]);
+            // `cargo run` gave this process the xtask package's CARGO_PKG_* and manifest
+            // variables; some build scripts (ring's) rerun when those differ, which would
+            // rebuild half of the release tree whenever `cargo build --release` from a shell
+            // and `cargo xtask` alternate
+            for (key, _) in std::env::vars_os() {
+                if is_cargo_run_variable(&key.to_string_lossy()) {
+                    build.env_remove(&key);
+                }
+            }
+            let status = build.status().context("cannot run cargo")?;
             if !status.success() {
                 bail!("release build of cautraj failed");
             }
@@ -60,12 +69,53 @@ fn run() -> Result<()> {
     }
 }
 
+/// Variables that `cargo run` sets for the binary it runs (not for a shell).
+fn is_cargo_run_variable(key: &str) -> bool {
+    key.starts_with("CARGO_PKG_")
+        || matches!(
+            key,
+            "CARGO_MANIFEST_DIR"
+                | "CARGO_MANIFEST_PATH"
+                | "CARGO_MANIFEST_LINKS"
+                | "CARGO_CRATE_NAME"
+                | "CARGO_BIN_NAME"
+                | "CARGO_PRIMARY_PACKAGE"
+                | "OUT_DIR"
+        )
+}
+
 fn main() -> ExitCode {
     match run() {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("xtask: {e:#}");
             ExitCode::FAILURE
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::is_cargo_run_variable;
+
+    #[test]
+    fn only_the_variables_of_cargo_run_are_dropped() {
+        for k in [
+            "CARGO_PKG_NAME",
+            "CARGO_PKG_VERSION_MAJOR",
+            "CARGO_MANIFEST_DIR",
+            "OUT_DIR",
+        ] {
+            assert!(is_cargo_run_variable(k), "{k}");
+        }
+        for k in [
+            "CARGO_HOME",
+            "CARGO_TARGET_DIR",
+            "CARGO",
+            "PATH",
+            "RUSTFLAGS",
+        ] {
+            assert!(!is_cargo_run_variable(k), "{k}");
         }
     }
 }
