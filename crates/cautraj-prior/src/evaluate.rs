@@ -963,17 +963,9 @@ mod tests {
 
     fn case(n2: usize) -> LaneChange {
         let n = 10 + n2 + 5;
-        let st = |k: usize, s0: f64, d: f64, v: f64| VehicleState {
-            t: 10.0 + k as f64 * 0.2,
-            s: s0 + v * k as f64 * 0.2,
-            d,
-            vs: v,
-            vd: 0.0,
-            a_s: 0.0,
-            a_d: 0.0,
-            length: 4.5,
-            width: 1.8,
-            lane: 2,
+        let st = |k: usize, s0: f64, d: f64, v: f64| {
+            let dt = k as f64 * 0.2;
+            cautraj_mpc::example::constant_speed_state(10.0 + dt, s0 + v * dt, d, v)
         };
         LaneChange {
             id: CaseId {
