@@ -2,12 +2,13 @@
 //! intervals) at 10 000 rows on synthetic partially linear data, with the split between
 //! the nuisance stage and the forest stage.
 //!
-//! `cargo run --release -p cautraj-causal --example forest_10k [n]`
+//! `cargo run --release -p cautraj-causal --example forest_10k [n]` (settings from the
+//! `CausalConfig` JSON file named by `CAUSAL_CONFIG`, defaults otherwise)
 
 use std::time::Instant;
 
 use cautraj_causal::analysis::NuisanceConfig;
-use cautraj_causal::dml::{DmlConfig, final_stage, residualise};
+use cautraj_causal::dml::{DmlConfig, forest_fixed, residualise, tune_forest};
 use cautraj_causal::linalg::{mean, pearson};
 use cautraj_causal::synthetic;
 
@@ -21,9 +22,18 @@ fn main() {
     cols.extend((0..p.w.ncols()).map(|j| p.w.column(j)));
     let refs: Vec<&[f64]> = cols.iter().map(|c| c.as_slice()).collect();
     let feats = cautraj_core::Mat::from_columns(&refs).unwrap();
-    let cfg = DmlConfig::default();
+    // CAUSAL_CONFIG=file.json: a `CausalConfig` whose `dml` and `nuisance` settings are used
+    let (cfg, gbm): (DmlConfig, NuisanceConfig) = match std::env::var("CAUSAL_CONFIG") {
+        Ok(path) => {
+            let c: cautraj_causal::CausalConfig =
+                serde_json::from_str(&std::fs::read_to_string(path).expect("config"))
+                    .expect("config json");
+            (c.dml, c.nuisance)
+        }
+        Err(_) => (DmlConfig::default(), NuisanceConfig::default()),
+    };
     for (name, nuis) in [
-        ("gbm", NuisanceConfig::default()),
+        ("gbm", gbm),
         ("ridge", NuisanceConfig::Ridge { lambda: 1.0 }),
     ] {
         let learner = nuis.learner(0);
@@ -39,17 +49,20 @@ fn main() {
         )
         .unwrap();
         let t1 = Instant::now();
-        let fit = final_stage(p.x.as_ref(), &res, &cfg, 1).unwrap();
+        let (fc, tuning) = tune_forest(p.x.as_ref(), &res, &cfg.forest, &cfg.tune, 1).unwrap();
+        let tt = Instant::now();
+        let fit = forest_fixed(p.x.as_ref(), &res, &fc, cfg.level, 1, tuning).unwrap();
         let t2 = Instant::now();
         let cov = (0..n)
             .filter(|&i| fit.lower[i] <= truth[i] && truth[i] <= fit.upper[i])
             .count() as f64
             / n as f64;
         println!(
-            "n {n}, {name} nuisances: nuisances {:.3} s + forest (tuning, fit, OOB intervals) {:.3} s = {:.3} s; \
+            "n {n}, {name} nuisances: nuisances {:.3} s + forest tuning {:.3} s + forest fit and OOB intervals {:.3} s = {:.3} s; \
              ATE {:.3} [{:.3}, {:.3}] (truth {:.3}); CATE r {:.3}; coverage {cov:.3}; leaf {:?} frac {:?}",
             (t1 - t0).as_secs_f64(),
-            (t2 - t1).as_secs_f64(),
+            (tt - t1).as_secs_f64(),
+            (t2 - tt).as_secs_f64(),
             (t2 - t0).as_secs_f64(),
             fit.ate,
             fit.ate_lower,

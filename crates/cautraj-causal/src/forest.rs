@@ -26,7 +26,7 @@
 use cautraj_core::MatRef;
 use cautraj_learn::binning::{BinMapper, BinnedMatrix, MAX_BINS};
 use cautraj_learn::rng::SplitMix64;
-use cautraj_learn::tree::{GrowOptions, Node, NodeStats, SplitRule, Tree, TreeParams, grow_tree};
+use cautraj_learn::tree::{GrowOptions, Node, NodeStats, SplitRule, Tree, TreeParams, grow_trees};
 use rand::RngExt;
 use rand::seq::SliceRandom;
 use rayon::prelude::*;
@@ -390,8 +390,10 @@ impl CausalForest {
                     let chosen = chosen.to_vec();
                     let tseed = rt.random::<u64>();
                     let (split_rows, est_rows) = growers[0].honest_split(chosen, &mut rt);
-                    for (gr, out) in growers.iter().zip(&mut trees) {
-                        out.push(gr.grow(&split_rows, est_rows.as_deref(), tseed));
+                    let grown =
+                        Grower::grow_leaf_sizes(&growers, &split_rows, est_rows.as_deref(), tseed);
+                    for (tree, out) in grown.into_iter().zip(&mut trees) {
+                        out.push(tree);
                     }
                 }
                 (mask, trees)
@@ -477,6 +479,42 @@ impl CausalForest {
                 self.p,
                 x.ncols()
             )));
+        }
+        // one effect modifier, not out of bag: a row's prediction depends on its bin only
+        // (every tree looks its leaf up by bin), so predict one row per bin and copy
+        if !oob
+            && self.p == 1
+            && x.nrows() > 32
+            && self.trees.iter().all(|t| !t.bin_interval.is_empty())
+        {
+            let mut rep_of_bin = [usize::MAX; 256];
+            let mut reps: Vec<usize> = Vec::new();
+            let mut which: Vec<usize> = Vec::with_capacity(x.nrows());
+            for i in 0..x.nrows() {
+                let v = x.row(i)[0];
+                if v.is_nan() {
+                    which.push(reps.len());
+                    reps.push(i);
+                    continue;
+                }
+                let b = usize::from(self.mapper.bin_of(0, v));
+                if rep_of_bin[b] == usize::MAX {
+                    rep_of_bin[b] = reps.len();
+                    reps.push(i);
+                }
+                which.push(rep_of_bin[b]);
+            }
+            if 2 * reps.len() <= x.nrows() {
+                let p = self.predict_impl(x.select_rows(&reps).as_ref(), false, variance)?;
+                let spread = |v: &[f64]| which.iter().map(|&r| v[r]).collect::<Vec<f64>>();
+                return Ok(ForestPrediction {
+                    theta: spread(&p.theta),
+                    lower: spread(&p.lower),
+                    upper: spread(&p.upper),
+                    se: spread(&p.se),
+                    jacobian: spread(&p.jacobian),
+                });
+            }
         }
         let g = self.cfg.group_size.max(1);
         let z = norm_quantile(0.5 + self.cfg.level / 2.0);
@@ -602,22 +640,38 @@ impl Grower<'_> {
         }
     }
 
-    /// One honest tree: splits chosen on `split_rows`, leaves populated by `est_rows`
-    /// (by `split_rows` without honesty).
-    fn grow(&self, split_rows: &[u32], est_rows: Option<&[u32]>, tseed: u64) -> CausalTree {
-        let tree = grow_tree(
-            self.mapper,
-            self.data,
-            self.rule,
+    /// The trees of several growers that differ only in their limits (the leaf sizes of a
+    /// tuning grid) on the same rows: each equal to the tree `grow_tree` grows with its limits alone, with the
+    /// nodes they have in common grown once ([`cautraj_learn::tree::grow_trees`]).
+    fn grow_leaf_sizes(
+        growers: &[Grower<'_>],
+        split_rows: &[u32],
+        est_rows: Option<&[u32]>,
+        tseed: u64,
+    ) -> Vec<CausalTree> {
+        let Some(g) = growers.first() else {
+            return Vec::new();
+        };
+        let params: Vec<TreeParams> = growers.iter().map(|g| g.params.clone()).collect();
+        grow_trees(
+            g.mapper,
+            g.data,
+            g.rule,
             split_rows,
-            self.params,
+            &params,
             &GrowOptions {
                 features: None,
                 estimation: est_rows,
                 keep_leaf_samples: true,
             },
             &mut SplitMix64::new(tseed),
-        );
+        )
+        .into_iter()
+        .map(|t| g.causal_tree(t))
+        .collect()
+    }
+
+    fn causal_tree(&self, tree: Tree) -> CausalTree {
         let moments = (0..tree.n_leaves())
             .map(|l| leaf_moments(self.rule, tree.leaf_samples(l)))
             .collect();
@@ -759,6 +813,39 @@ mod tests {
         }
         let nan = [f64::NAN];
         assert_eq!(f.trees[0].leaf_binned(None, &nan), f.trees[0].leaf(&nan));
+        // prediction of many rows (one per bin, then copied) equals row by row, NaN included
+        let mut xp = x.clone();
+        xp.set(7, 0, f64::NAN);
+        let cfg_g = ForestConfig {
+            n_trees: 20,
+            group_size: 2,
+            ..ForestConfig::default()
+        };
+        let fg = CausalForest::fit(x.as_ref(), &y, &t, &cfg_g, 3).unwrap();
+        for forest in [f, &fg] {
+            let all = forest.predict(xp.as_ref()).unwrap();
+            assert!(all.se.iter().any(|s| *s > 0.0) || forest.cfg.group_size == 1);
+            for i in 0..n {
+                let one = forest
+                    .predict(xp.as_ref().select_rows(&[i]).as_ref())
+                    .unwrap();
+                assert_eq!(
+                    (
+                        one.theta[0].to_bits(),
+                        one.se[0].to_bits(),
+                        one.jacobian[0].to_bits()
+                    ),
+                    (
+                        all.theta[i].to_bits(),
+                        all.se[i].to_bits(),
+                        all.jacobian[i].to_bits()
+                    ),
+                    "row {i}"
+                );
+                assert_eq!(one.lower[0].to_bits(), all.lower[i].to_bits());
+                assert_eq!(one.upper[0].to_bits(), all.upper[i].to_bits());
+            }
+        }
     }
 
     #[test]

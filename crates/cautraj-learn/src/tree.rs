@@ -617,43 +617,8 @@ pub fn grow_tree<R: SplitRule + ?Sized>(
     opts: &GrowOptions<'_>,
     rng: &mut SplitMix64,
 ) -> Tree {
-    let p = data.n_features();
-    let mut offsets = Vec::with_capacity(p + 1);
-    let mut total = 0;
-    for f in 0..p {
-        offsets.push(total);
-        total += data.n_bins(f);
-    }
-    offsets.push(total);
-    let k = rule.n_stats();
-    let count_stat = rule.count_statistic().filter(|&j| j < k);
-    let allowed: Vec<usize> = match opts.features {
-        Some(fs) => {
-            let mut v: Vec<usize> = fs.iter().copied().filter(|&f| f < p).collect();
-            v.sort_unstable();
-            v.dedup();
-            v
-        }
-        None => (0..p).collect(),
-    };
-    let mut b = Builder {
-        data,
-        rule,
-        params,
-        k,
-        stride: if count_stat.is_some() { k } else { k + 1 },
-        count_at: count_stat.unwrap_or(0),
-        offsets,
-        total_bins: total,
-        allowed,
-        samples: samples.to_vec(),
-        labels: vec![0.0; samples.len() * k],
-        nodes: vec![BNode::Pending],
-        scratch_s: Vec::new(),
-        scratch_l: Vec::new(),
-        newpos: Vec::new(),
-        pool: HIST_POOL.with(|p| std::mem::take(&mut *p.borrow_mut())),
-    };
+    let mut b = Builder::new(data, rule, samples, params, opts);
+    b.pool = HIST_POOL.with(|p| std::mem::take(&mut *p.borrow_mut()));
     let n = samples.len();
     let splittable = n > 0 && (rule.relabel_per_node() || rule.relabel(&b.samples, &mut b.labels));
     if splittable {
@@ -667,6 +632,344 @@ pub fn grow_tree<R: SplitRule + ?Sized>(
     pool.truncate(8);
     HIST_POOL.with(|p| *p.borrow_mut() = pool);
     b.finish(mapper, opts)
+}
+
+/// Grows one tree per entry of `params` on the same `samples`, each exactly (bit for bit)
+/// the tree [`grow_tree`] grows with that entry and a copy of `rng`, but sharing the work of
+/// the nodes the trees have in common: relabeling, histograms and sorting run once per node
+/// for all trees that reached it with the same samples, and only the split decision is made
+/// per tree. This is what a tuning grid over leaf sizes needs (the trees of the different
+/// sizes agree near the root, where nodes are largest).
+///
+/// Sharing needs per-node relabeling (no histogram subtraction) and no feature draws
+/// (`mtry` unset or at least the allowed features); otherwise the trees are grown one by
+/// one with [`grow_tree`].
+pub fn grow_trees<R: SplitRule + ?Sized>(
+    mapper: &BinMapper,
+    data: &BinnedMatrix,
+    rule: &R,
+    samples: &[u32],
+    params: &[TreeParams],
+    opts: &GrowOptions<'_>,
+    rng: &mut SplitMix64,
+) -> Vec<Tree> {
+    let n_allowed = match opts.features {
+        Some(fs) => {
+            let mut v: Vec<usize> = fs
+                .iter()
+                .copied()
+                .filter(|&f| f < data.n_features())
+                .collect();
+            v.sort_unstable();
+            v.dedup();
+            v.len()
+        }
+        None => data.n_features(),
+    };
+    let shareable = rule.relabel_per_node()
+        && params.len() > 1
+        && !samples.is_empty()
+        && params.iter().all(|p| p.mtry.is_none_or(|m| m >= n_allowed));
+    if !shareable {
+        let start = rng.clone();
+        return params
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let mut r = start.clone();
+                let t = grow_tree(mapper, data, rule, samples, p, opts, &mut r);
+                if i + 1 == params.len() {
+                    *rng = r;
+                }
+                t
+            })
+            .collect();
+    }
+    let mut bs: Vec<Builder<'_, R>> = params
+        .iter()
+        .map(|p| Builder::new(data, rule, samples, p, opts))
+        .collect();
+    bs[0].pool = HIST_POOL.with(|p| std::mem::take(&mut *p.borrow_mut()));
+    grow_shared(&mut bs);
+    let mut pool = std::mem::take(&mut bs[0].pool);
+    pool.truncate(8);
+    HIST_POOL.with(|p| *p.borrow_mut() = pool);
+    bs.into_iter().map(|b| b.finish(mapper, opts)).collect()
+}
+
+/// A node reached by several trees with the same samples in the same order.
+struct SharedWork {
+    /// (tree, node index in that tree)
+    members: Vec<(usize, usize)>,
+    lo: usize,
+    hi: usize,
+    depth: usize,
+    sorted: Option<Vec<u64>>,
+}
+
+/// [`Builder::grow`] for several builders in lockstep (see [`grow_trees`]). Each tree's
+/// nodes are created in the same order as by its own `grow` (depth first, left first), and
+/// each tree's `samples` are partitioned exactly as its own `grow` partitions them, so every
+/// builder ends in the state its own `grow` leaves. Labels are recomputed at every node
+/// (per-node relabeling), so only the node's leader holds them.
+fn grow_shared<R: SplitRule + ?Sized>(bs: &mut [Builder<'_, R>]) {
+    let k = bs[0].k;
+    let mut stack = vec![SharedWork {
+        members: (0..bs.len()).map(|t| (t, 0)).collect(),
+        lo: 0,
+        hi: bs[0].samples.len(),
+        depth: 0,
+        sorted: None,
+    }];
+    let mut parent_sums = vec![0.0; k];
+    let (mut scratch1, mut scratch2) = (ScanScratch::<1>::new(), ScanScratch::<2>::new());
+    let mut active: Vec<(usize, usize)> = Vec::new();
+    let mut decisions: Vec<Option<(usize, u8)>> = Vec::new();
+    while let Some(w) = stack.pop() {
+        let n = w.hi - w.lo;
+        active.clear();
+        for &(t, node) in &w.members {
+            let p = bs[t].params;
+            if w.depth >= p.max_depth
+                || n < p.min_split.max(2 * p.min_leaf)
+                || bs[t].allowed.is_empty()
+            {
+                bs[t].nodes[node] = BNode::Leaf { lo: w.lo, hi: w.hi };
+            } else {
+                active.push((t, node));
+            }
+        }
+        let Some(&(lead, _)) = active.first() else {
+            continue;
+        };
+        let ok = {
+            let b = &mut bs[lead];
+            b.rule
+                .relabel(&b.samples[w.lo..w.hi], &mut b.labels[w.lo * k..w.hi * k])
+        };
+        if !ok {
+            for &(t, node) in &active {
+                bs[t].nodes[node] = BNode::Leaf { lo: w.lo, hi: w.hi };
+            }
+            continue;
+        }
+        let b = &mut bs[lead];
+        let cands = b.allowed.clone();
+        sum_stats(&b.labels[w.lo * k..w.hi * k], &mut parent_sums);
+        let mut hist = None;
+        let mut sorted = w.sorted;
+        if n >= SMALL_NODE {
+            let buf = b.take_buf();
+            hist = Some(b.build_hist(w.lo, w.hi, &cands, buf));
+        }
+        if hist.is_none() && sorted.is_none() {
+            sorted = Some(b.sort_keys(w.lo, w.hi));
+        }
+        let pt = b.rule.parent_term(NodeStats {
+            count: n,
+            sums: &parent_sums,
+        });
+        decisions.clear();
+        for &(t, _) in &active {
+            let p = bs[t].params;
+            let best = bs[lead]
+                .best_split(
+                    hist.as_deref(),
+                    sorted.as_deref(),
+                    &cands,
+                    &parent_sums,
+                    pt,
+                    n,
+                    min_child(p, n),
+                    &mut scratch1,
+                    &mut scratch2,
+                )
+                .filter(|b| b.gain > p.min_gain);
+            decisions.push(best.map(|b| (b.feature, b.bin)));
+        }
+        if let Some(h) = hist {
+            bs[lead].pool.push(h);
+        }
+        for (&(t, node), d) in active.iter().zip(&decisions) {
+            if d.is_none() {
+                bs[t].nodes[node] = BNode::Leaf { lo: w.lo, hi: w.hi };
+            }
+        }
+        // one partition per distinct split; the trees that chose it follow together
+        let mut done = vec![false; active.len()];
+        for i in 0..active.len() {
+            let Some((feature, bin)) = decisions[i] else {
+                continue;
+            };
+            if done[i] {
+                continue;
+            }
+            let group: Vec<(usize, usize)> = (i..active.len())
+                .filter(|&j| decisions[j] == Some((feature, bin)))
+                .inspect(|&j| done[j] = true)
+                .map(|j| active[j])
+                .collect();
+            let g0 = group[0].0;
+            let mid = bs[g0].partition(w.lo, w.hi, feature, bin, sorted.is_some());
+            let (nl, nr) = (mid - w.lo, w.hi - mid);
+            let (mut sl, mut sr) = (None, None);
+            if let Some(keys) = &sorted {
+                let splittable = |c: usize| {
+                    group.iter().any(|&(t, _)| {
+                        let p = bs[t].params;
+                        c >= p.min_split.max(2 * p.min_leaf) && w.depth + 1 < p.max_depth
+                    })
+                };
+                let (want_l, want_r) = (splittable(nl), splittable(nr));
+                let (a, c) = bs[g0].split_keys(keys, w.lo, mid, w.hi, want_l, want_r);
+                sl = a;
+                sr = c;
+            }
+            for &(t, _) in &group[1..] {
+                let (src, dst) = if g0 < t {
+                    let (a, b) = bs.split_at_mut(t);
+                    (&a[g0], &mut b[0])
+                } else {
+                    let (a, b) = bs.split_at_mut(g0);
+                    (&b[0], &mut a[t])
+                };
+                dst.samples[w.lo..w.hi].copy_from_slice(&src.samples[w.lo..w.hi]);
+            }
+            let mut left_members = Vec::with_capacity(group.len());
+            let mut right_members = Vec::with_capacity(group.len());
+            for &(t, node) in &group {
+                let b = &mut bs[t];
+                let left = b.nodes.len();
+                b.nodes.push(BNode::Pending);
+                b.nodes.push(BNode::Pending);
+                b.nodes[node] = BNode::Split {
+                    feature,
+                    bin,
+                    left,
+                    right: left + 1,
+                };
+                left_members.push((t, left));
+                right_members.push((t, left + 1));
+            }
+            stack.push(SharedWork {
+                members: right_members,
+                lo: mid,
+                hi: w.hi,
+                depth: w.depth + 1,
+                sorted: sr,
+            });
+            stack.push(SharedWork {
+                members: left_members,
+                lo: w.lo,
+                hi: mid,
+                depth: w.depth + 1,
+                sorted: sl,
+            });
+        }
+    }
+}
+
+/// The smallest admissible child of a node of `n` samples.
+fn min_child(params: &TreeParams, n: usize) -> usize {
+    params
+        .min_leaf
+        .max((params.balance * n as f64).ceil() as usize)
+        .max(1)
+}
+
+impl<'a, R: SplitRule + ?Sized> Builder<'a, R> {
+    fn new(
+        data: &'a BinnedMatrix,
+        rule: &'a R,
+        samples: &[u32],
+        params: &'a TreeParams,
+        opts: &GrowOptions<'_>,
+    ) -> Self {
+        let p = data.n_features();
+        let mut offsets = Vec::with_capacity(p + 1);
+        let mut total = 0;
+        for f in 0..p {
+            offsets.push(total);
+            total += data.n_bins(f);
+        }
+        offsets.push(total);
+        let k = rule.n_stats();
+        let count_stat = rule.count_statistic().filter(|&j| j < k);
+        let allowed: Vec<usize> = match opts.features {
+            Some(fs) => {
+                let mut v: Vec<usize> = fs.iter().copied().filter(|&f| f < p).collect();
+                v.sort_unstable();
+                v.dedup();
+                v
+            }
+            None => (0..p).collect(),
+        };
+        Builder {
+            data,
+            rule,
+            params,
+            k,
+            stride: if count_stat.is_some() { k } else { k + 1 },
+            count_at: count_stat.unwrap_or(0),
+            offsets,
+            total_bins: total,
+            allowed,
+            samples: samples.to_vec(),
+            labels: vec![0.0; samples.len() * k],
+            nodes: vec![BNode::Pending],
+            scratch_s: Vec::new(),
+            scratch_l: Vec::new(),
+            newpos: Vec::new(),
+            pool: Vec::new(),
+        }
+    }
+
+    /// The best admissible split of the node `lo..hi` (`n` samples) over `cands`, from its
+    /// histogram or its sorted keys.
+    #[allow(clippy::too_many_arguments)]
+    fn best_split(
+        &self,
+        hist: Option<&[f64]>,
+        sorted: Option<&[u64]>,
+        cands: &[usize],
+        parent_sums: &[f64],
+        pt: f64,
+        n: usize,
+        min_child: usize,
+        scratch1: &mut ScanScratch<1>,
+        scratch2: &mut ScanScratch<2>,
+    ) -> Option<Best> {
+        let k = self.k;
+        let mut best: Option<Best> = None;
+        for &f in cands {
+            let cand = match (hist, sorted) {
+                (Some(h), _) if k == 2 && self.stride == 3 => {
+                    self.scan_hist_k::<2, 3>(h, f, parent_sums, pt, n, min_child, scratch2)
+                }
+                (Some(h), _) if k == 2 && self.stride == 2 => {
+                    self.scan_hist_k::<2, 2>(h, f, parent_sums, pt, n, min_child, scratch2)
+                }
+                (Some(h), _) if k == 1 && self.stride == 2 => {
+                    self.scan_hist_k::<1, 2>(h, f, parent_sums, pt, n, min_child, scratch1)
+                }
+                (Some(h), _) => self.scan_hist(h, f, parent_sums, pt, n, min_child),
+                (None, Some(keys)) => {
+                    let a = self
+                        .allowed
+                        .binary_search(&f)
+                        .expect("candidate is allowed");
+                    self.sweep(&keys[a * n..(a + 1) * n], f, parent_sums, pt, min_child)
+                }
+                (None, None) => None,
+            };
+            if let Some(c) = cand
+                && best.is_none_or(|b| c.gain > b.gain)
+            {
+                best = Some(c);
+            }
+        }
+        best
+    }
 }
 
 impl<R: SplitRule + ?Sized> Builder<'_, R> {
@@ -712,11 +1015,7 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
                 _ => self.allowed.clone(),
             };
             sum_stats(&self.labels[w.lo * k..w.hi * k], &mut parent_sums);
-            let min_child = self
-                .params
-                .min_leaf
-                .max((self.params.balance * n as f64).ceil() as usize)
-                .max(1);
+            let min_child = min_child(self.params, n);
             let mut hist = w.hist;
             let mut sorted = w.sorted;
             if hist.is_none() && n >= SMALL_NODE {
@@ -730,52 +1029,17 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
                 count: n,
                 sums: &parent_sums,
             });
-            let mut best: Option<Best> = None;
-            for &f in &cands {
-                let cand = match (&hist, &sorted) {
-                    (Some(h), _) if k == 2 && self.stride == 3 => self.scan_hist_k::<2, 3>(
-                        h,
-                        f,
-                        &parent_sums,
-                        pt,
-                        n,
-                        min_child,
-                        &mut scratch2,
-                    ),
-                    (Some(h), _) if k == 2 && self.stride == 2 => self.scan_hist_k::<2, 2>(
-                        h,
-                        f,
-                        &parent_sums,
-                        pt,
-                        n,
-                        min_child,
-                        &mut scratch2,
-                    ),
-                    (Some(h), _) if k == 1 && self.stride == 2 => self.scan_hist_k::<1, 2>(
-                        h,
-                        f,
-                        &parent_sums,
-                        pt,
-                        n,
-                        min_child,
-                        &mut scratch1,
-                    ),
-                    (Some(h), _) => self.scan_hist(h, f, &parent_sums, pt, n, min_child),
-                    (None, Some(keys)) => {
-                        let a = self
-                            .allowed
-                            .binary_search(&f)
-                            .expect("candidate is allowed");
-                        self.sweep(&keys[a * n..(a + 1) * n], f, &parent_sums, pt, min_child)
-                    }
-                    (None, None) => None,
-                };
-                if let Some(c) = cand
-                    && best.is_none_or(|b| c.gain > b.gain)
-                {
-                    best = Some(c);
-                }
-            }
+            let best = self.best_split(
+                hist.as_deref(),
+                sorted.as_deref(),
+                &cands,
+                &parent_sums,
+                pt,
+                n,
+                min_child,
+                &mut scratch1,
+                &mut scratch2,
+            );
             let Some(best) = best.filter(|b| b.gain > self.params.min_gain) else {
                 self.nodes[w.node] = leaf;
                 if let Some(h) = hist {
@@ -1663,6 +1927,99 @@ mod tests {
         );
         for i in 0..n {
             assert!((t1.predict_row(m.row(i)) - t2.predict_row(m.row(i))).abs() < 1e-9);
+        }
+    }
+
+    /// `grow_trees` grows, for every entry, exactly the tree `grow_tree` grows: with the
+    /// nodes shared (per-node relabeling) and without (the fallback), with and without
+    /// honesty, balance limits, depth limits, small nodes and duplicated samples.
+    #[test]
+    fn shared_growth_equals_growing_each_tree() {
+        struct PerNode<'a>(RegressionRule<'a>);
+        impl SplitRule for PerNode<'_> {
+            fn n_stats(&self) -> usize {
+                2
+            }
+            fn relabel_per_node(&self) -> bool {
+                true
+            }
+            fn relabel(&self, s: &[u32], o: &mut [f64]) -> bool {
+                self.0.relabel(s, o)
+            }
+            fn split_gain(&self, p: NodeStats, l: NodeStats, r: NodeStats) -> Option<f64> {
+                self.0.split_gain(p, l, r)
+            }
+            fn leaf_value(&self, s: &[u32]) -> f64 {
+                self.0.leaf_value(s)
+            }
+        }
+        for seed in 0..12u64 {
+            let mut rng = SplitMix64::new(seed);
+            let n = 200 + 150 * (seed as usize % 4);
+            let p = 1 + seed as usize % 3;
+            let x: Vec<f64> = (0..n * p)
+                .map(|_| (rng.next_f64() * 60.0).floor())
+                .collect();
+            let y: Vec<f64> = (0..n)
+                .map(|i| (x[p * i] / 7.0).sin() + 0.3 * rng.normal())
+                .collect();
+            let m = Mat::from_row_major(n, p, x).unwrap();
+            let mapper = BinMapper::fit(m.as_ref(), 255).unwrap();
+            let data = mapper.transform(m.as_ref()).unwrap();
+            // with duplicates (a bootstrap) in half the cases
+            let samples: Vec<u32> = if seed % 2 == 0 {
+                (0..n as u32).filter(|i| i % 3 != 0).collect()
+            } else {
+                (0..n).map(|_| rng.below(n) as u32).collect()
+            };
+            let est: Vec<u32> = (0..n as u32).filter(|i| i % 3 == 0).collect();
+            let params: Vec<TreeParams> = [1usize, 3, 5, 10, 20, 50]
+                .iter()
+                .map(|&min_leaf| TreeParams {
+                    max_depth: if seed % 3 == 0 { 4 } else { 24 },
+                    min_leaf,
+                    min_split: 2 * min_leaf,
+                    balance: if seed % 4 == 1 { 0.05 } else { 0.0 },
+                    ..TreeParams::default()
+                })
+                .collect();
+            let base = RegressionRule {
+                y: &y,
+                weights: None,
+            };
+            let per_node = PerNode(base.clone());
+            let opts = GrowOptions {
+                features: None,
+                estimation: (seed % 2 == 1).then_some(est.as_slice()),
+                keep_leaf_samples: true,
+            };
+            let rules: [&dyn SplitRule; 2] = [&per_node, &base];
+            for rule in rules {
+                let shared = grow_trees(
+                    &mapper,
+                    &data,
+                    rule,
+                    &samples,
+                    &params,
+                    &opts,
+                    &mut SplitMix64::new(seed),
+                );
+                assert_eq!(shared.len(), params.len());
+                for (pr, tree) in params.iter().zip(&shared) {
+                    let alone = grow_tree(
+                        &mapper,
+                        &data,
+                        rule,
+                        &samples,
+                        pr,
+                        &opts,
+                        &mut SplitMix64::new(seed),
+                    );
+                    assert_eq!(&alone, tree, "seed {seed}, min_leaf {}", pr.min_leaf);
+                }
+                // the leaf sizes do give different trees (the test is not vacuous)
+                assert!(shared[0].n_leaves() > shared[5].n_leaves(), "seed {seed}");
+            }
         }
     }
 
