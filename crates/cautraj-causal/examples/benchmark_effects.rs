@@ -91,7 +91,7 @@ fn main() {
             e.dml.sample_fraction.unwrap_or(0.0),
         );
         println!(
-            "         r2 y {:.3} r2 t {:.3}  corr {:+.3}  rcc max Δ/se {:.2}  subset max Δ/se {:.2}",
+            "         r2 y {:.3} r2 t {:.3}  corr {:+.3}  rcc max Δ/se {:.2}  subset max Δ/se {:.2}  {}",
             e.dml.r2_outcome,
             e.dml.r2_treatment,
             e.correlation,
@@ -100,6 +100,7 @@ fn main() {
                 .as_ref()
                 .map_or(0.0, |s| s.max_change_in_se),
             e.dml.subset.as_ref().map_or(0.0, |s| s.max_change_in_se),
+            e.dml.method,
         );
     }
     for w in &a.warnings {

@@ -499,6 +499,7 @@ pub fn analyse_with_progress(
             sample_fraction: fit
                 .sample_fraction
                 .unwrap_or(cfg.dml.forest.sample_fraction),
+            local_linear: fit.local_linear,
             ..cfg.dml.forest.clone()
         };
         let stage = match cfg.dml.final_stage {

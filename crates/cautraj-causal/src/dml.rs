@@ -287,6 +287,11 @@ pub struct TuneConfig {
     pub folds: usize,
     /// Trees per candidate forest.
     pub n_trees: usize,
+    /// A local-linear penalty to try against the local-constant estimate at the chosen
+    /// leaf size and fraction ([`ForestConfig::local_linear`]); taken only when its
+    /// out-of-fold R-loss is lower by more than one paired standard error. `None`: keep
+    /// the forest's own setting.
+    pub local_linear: Option<f64>,
 }
 
 impl Default for TuneConfig {
@@ -297,6 +302,7 @@ impl Default for TuneConfig {
             sample_fraction: vec![0.2, 0.35, 0.5],
             folds: 3,
             n_trees: 100,
+            local_linear: None,
         }
     }
 }
@@ -307,6 +313,9 @@ pub struct TuneScore {
     pub min_leaf: usize,
     pub sample_fraction: f64,
     pub r_loss: f64,
+    /// The same forests scored with the local-linear estimate ([`TuneConfig::local_linear`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub r_loss_local_linear: Option<f64>,
 }
 
 /// DML settings.
@@ -350,6 +359,9 @@ pub struct DmlFit {
     pub se: Vec<f64>,
     pub min_leaf: Option<usize>,
     pub sample_fraction: Option<f64>,
+    /// The forest's local-linear penalty when it predicts local-linearly.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub local_linear: Option<f64>,
     pub tuning: Vec<TuneScore>,
     /// Mean R-loss (ỹ − θ T̃)² of the reported θ.
     pub r_loss: f64,
@@ -390,9 +402,14 @@ fn rows_of(x: MatRef<'_>, idx: &[usize]) -> Mat {
     x.select_rows(idx)
 }
 
+/// Per-row out-of-fold R-losses of one candidate: with the forest's own estimate and, when
+/// a local-linear alternative is tried, with that.
+type OofLosses = (Vec<f64>, Option<Vec<f64>>);
+
 /// Out-of-fold R-loss of the candidates (`min_leaf[j]`, `fc.sample_fraction`), per row:
 /// fold f is predicted by forests grown on the other folds (one call of
-/// [`CausalForest::fit_leaf_sizes`] per fold: the leaf sizes share the sampling).
+/// [`CausalForest::fit_leaf_sizes`] per fold: the leaf sizes share the sampling). With
+/// `alt_ll`, the same forests are also scored with that local-linear penalty.
 fn oof_r_loss(
     x: MatRef<'_>,
     res: &Residuals,
@@ -400,10 +417,16 @@ fn oof_r_loss(
     min_leaf: &[usize],
     k: usize,
     seed: u64,
-) -> Result<Vec<Vec<f64>>, CausalError> {
+    alt_ll: Option<f64>,
+) -> Result<Vec<OofLosses>, CausalError> {
     let n = x.nrows();
     let folds = fold_assignment(n, k, seed ^ 0x7E57);
     let mut losses = vec![vec![0.0; n]; min_leaf.len()];
+    let mut alt = vec![vec![0.0; if alt_ll.is_some() { n } else { 0 }]; min_leaf.len()];
+    let grow = ForestConfig {
+        local_linear: fc.local_linear.or(alt_ll),
+        ..fc.clone()
+    };
     for f in 0..k {
         let test: Vec<usize> = (0..n).filter(|&i| folds[i] == f).collect();
         let train: Vec<usize> = (0..n).filter(|&i| folds[i] != f).collect();
@@ -412,19 +435,29 @@ fn oof_r_loss(
             rows_of(x, &train).as_ref(),
             &pick(&res.y_res, &train),
             &pick(&res.t_res, &train),
-            fc,
+            &grow,
             min_leaf,
             seed.wrapping_add(f as u64),
         )?;
         let xt = rows_of(x, &test);
-        for (forest, loss) in forests.iter().zip(&mut losses) {
-            let p = forest.predict(xt.as_ref())?;
+        for ((forest, loss), alt_loss) in forests.iter().zip(&mut losses).zip(&mut alt) {
+            let p = forest.predict_theta_with(xt.as_ref(), fc.local_linear)?;
             for (j, &i) in test.iter().enumerate() {
                 loss[i] = (res.y_res[i] - p.theta[j] * res.t_res[i]).powi(2);
             }
+            if alt_ll.is_some() {
+                let p = forest.predict_theta_with(xt.as_ref(), alt_ll)?;
+                for (j, &i) in test.iter().enumerate() {
+                    alt_loss[i] = (res.y_res[i] - p.theta[j] * res.t_res[i]).powi(2);
+                }
+            }
         }
     }
-    Ok(losses)
+    Ok(losses
+        .into_iter()
+        .zip(alt)
+        .map(|(l, a)| (l, alt_ll.is_some().then_some(a)))
+        .collect())
 }
 
 /// Chooses min_leaf and sample_fraction by out-of-fold R-loss with the one-standard-error
@@ -463,7 +496,11 @@ pub fn tune_forest(
             fractions.push(sf);
         }
     }
-    let by_fraction: Vec<(Vec<usize>, Vec<Vec<f64>>)> = fractions
+    // a local-linear alternative is only meaningful with one effect modifier
+    let alt_ll = tune
+        .local_linear
+        .filter(|_| x.ncols() == 1 && base.local_linear.is_none());
+    let by_fraction: Vec<(Vec<usize>, Vec<OofLosses>)> = fractions
         .par_iter()
         .map(|&sf| {
             let members: Vec<usize> = (0..cands.len())
@@ -477,26 +514,32 @@ pub fn tune_forest(
                 group_size: 1,
                 ..base.clone()
             };
-            oof_r_loss(x, res, &fc, &leaf_sizes, k, seed).map(|l| (members, l))
+            oof_r_loss(x, res, &fc, &leaf_sizes, k, seed, alt_ll).map(|l| (members, l))
         })
         .collect::<Result<_, _>>()?;
-    let mut slots: Vec<Option<Vec<f64>>> = vec![None; cands.len()];
+    let mut slots: Vec<Option<OofLosses>> = vec![None; cands.len()];
     for (members, losses) in by_fraction {
         for (c, l) in members.into_iter().zip(losses) {
             slots[c] = Some(l);
         }
     }
-    let per_row: Vec<(usize, f64, Vec<f64>)> = cands
+    type Rows = (Vec<(usize, f64, Vec<f64>)>, Vec<Option<Vec<f64>>>);
+    let (per_row, alt_rows): Rows = cands
         .iter()
         .zip(slots)
-        .map(|(&(ml, sf), l)| (ml, sf, l.expect("every candidate has a fraction")))
-        .collect();
+        .map(|(&(ml, sf), l)| {
+            let (l, a) = l.expect("every candidate has a fraction");
+            ((ml, sf, l), a)
+        })
+        .unzip();
     let scores: Vec<TuneScore> = per_row
         .iter()
-        .map(|(ml, sf, l)| TuneScore {
+        .zip(&alt_rows)
+        .map(|((ml, sf, l), a)| TuneScore {
             min_leaf: *ml,
             sample_fraction: *sf,
             r_loss: mean(l),
+            r_loss_local_linear: a.as_deref().map(mean),
         })
         .collect();
     let imin = (0..scores.len())
@@ -511,7 +554,7 @@ pub fn tune_forest(
             .collect();
         mean(&d) <= sd(&d) / (d.len() as f64).sqrt()
     };
-    let best = (0..scores.len())
+    let best_c = (0..scores.len())
         .filter(|&c| eligible(c))
         .max_by(|&a, &b| {
             scores[a]
@@ -519,17 +562,33 @@ pub fn tune_forest(
                 .cmp(&scores[b].min_leaf)
                 .then(scores[b].r_loss.total_cmp(&scores[a].r_loss))
         })
-        .map(|c| &scores[c])
-        .unwrap_or(&scores[imin]);
+        .unwrap_or(imin);
+    let best = &scores[best_c];
     let sf = if base.group_size > 1 {
         best.sample_fraction.min(0.5)
     } else {
         best.sample_fraction
     };
+    // the local-linear estimate at the chosen leaf size and fraction, when it is better by
+    // more than one paired standard error
+    let local_linear = match &alt_rows[best_c] {
+        Some(alt) => {
+            let d: Vec<f64> = per_row[best_c]
+                .2
+                .iter()
+                .zip(alt)
+                .map(|(lc, ll)| lc - ll)
+                .collect();
+            let better = mean(&d) > sd(&d) / (d.len() as f64).sqrt();
+            if better { alt_ll } else { base.local_linear }
+        }
+        None => base.local_linear,
+    };
     Ok((
         ForestConfig {
             min_leaf: best.min_leaf,
             sample_fraction: sf,
+            local_linear,
             ..base.clone()
         },
         scores,
@@ -566,10 +625,15 @@ pub fn forest_fixed(
         ..fc.clone()
     };
     let forest = CausalForest::fit(x, &res.y_res, &res.t_res, &fc, seed)?;
+    let ll = fc.local_linear.filter(|_| x.ncols() == 1);
     let p = forest.predict_oob(x)?;
     let (ate, lo, hi, se) = dr_ate(&p.theta, &p.jacobian, &res.y_res, &res.t_res, level);
     Ok(DmlFit {
-        method: "dml_causal_forest".into(),
+        method: if ll.is_some() {
+            "dml_causal_forest_local_linear".into()
+        } else {
+            "dml_causal_forest".into()
+        },
         ate,
         ate_lower: lo,
         ate_upper: hi,
@@ -582,6 +646,7 @@ pub fn forest_fixed(
         se: p.se,
         min_leaf: Some(fc.min_leaf),
         sample_fraction: Some(fc.sample_fraction),
+        local_linear: ll,
         tuning,
     })
 }
@@ -673,6 +738,7 @@ pub fn linear_final(x: MatRef<'_>, res: &Residuals, level: f64) -> Result<DmlFit
         se,
         min_leaf: None,
         sample_fraction: None,
+        local_linear: None,
         tuning: Vec::new(),
     })
 }
@@ -766,6 +832,70 @@ mod tests {
         assert!(crate::linalg::pearson(&fit.theta, &th) > 0.8);
         assert!(!fit.tuning.is_empty());
         assert!(fit.min_leaf.is_some());
+    }
+
+    /// The tuner switches to the local-linear estimate on a sloped effect (θ = 1 + 2x), where
+    /// it is better out of fold, and keeps the local-constant one on a constant effect.
+    #[test]
+    fn tuning_takes_local_linear_only_when_it_is_clearly_better() {
+        let (x, f, y, t, th) = plm(1500, 6);
+        let ridge = RegressorNuisance(Ridge { lambda: 1e-3 }, "ridge");
+        let res = residualise(&y, &t, f.as_ref(), &ridge, &ridge, 5, 1).unwrap();
+        let cfg = DmlConfig {
+            forest: ForestConfig {
+                n_trees: 200,
+                ..ForestConfig::default()
+            },
+            tune: TuneConfig {
+                n_trees: 40,
+                local_linear: Some(0.1),
+                ..TuneConfig::default()
+            },
+            ..DmlConfig::default()
+        };
+        let fit = forest_final(x.as_ref(), &res, &cfg, 3).unwrap();
+        assert_eq!(fit.local_linear, Some(0.1), "{:?}", fit.tuning);
+        assert_eq!(fit.method, "dml_causal_forest_local_linear");
+        assert!(fit.tuning.iter().all(|s| s.r_loss_local_linear.is_some()));
+        let lc = forest_final(
+            x.as_ref(),
+            &res,
+            &DmlConfig {
+                tune: TuneConfig {
+                    local_linear: None,
+                    ..cfg.tune.clone()
+                },
+                ..cfg.clone()
+            },
+            3,
+        )
+        .unwrap();
+        assert_eq!(lc.local_linear, None);
+        let rmse = |v: &[f64]| {
+            (v.iter().zip(&th).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / th.len() as f64).sqrt()
+        };
+        assert!(
+            rmse(&fit.theta) < rmse(&lc.theta),
+            "{} vs {}",
+            rmse(&fit.theta),
+            rmse(&lc.theta)
+        );
+        // a constant effect: no slope to gain from
+        let mut r = rng(7, 21, 1);
+        let y_res: Vec<f64> = res
+            .t_res
+            .iter()
+            .map(|t| {
+                let e: f64 = StandardNormal.sample(&mut r);
+                1.5 * t + 0.5 * e
+            })
+            .collect();
+        let flat = Residuals {
+            y_res,
+            ..res.clone()
+        };
+        let fit = forest_final(x.as_ref(), &flat, &cfg, 3).unwrap();
+        assert_eq!(fit.local_linear, None, "{:?}", fit.tuning);
     }
 
     #[test]

@@ -57,6 +57,14 @@ pub struct ForestConfig {
     pub max_depth: usize,
     /// Two-sided level of the pointwise intervals.
     pub level: f64,
+    /// Local-linear correction of the leaf estimate (one effect modifier only; `None`:
+    /// grf's local-constant estimate θ(x) = Σα T̃ỹ / Σα T̃²). With `Some(λ)`, θ(x) is the
+    /// intercept of the forest-weighted least squares ỹ ≈ T̃ (θ + β (x_i − x)) with the
+    /// ridge penalty λ · Σα T̃² · Var(x) on the slope β (Friedberg et al., local linear
+    /// forests): it removes the first-order bias of local averaging where the effect has a
+    /// slope at the edges of X or where X is unevenly dense. With several effect modifiers
+    /// the local-constant estimate is used.
+    pub local_linear: Option<f64>,
 }
 
 impl Default for ForestConfig {
@@ -72,6 +80,7 @@ impl Default for ForestConfig {
             alpha: 0.05,
             max_depth: 24,
             level: 0.95,
+            local_linear: None,
         }
     }
 }
@@ -82,11 +91,16 @@ struct CausalTree {
     tree: Tree,
     /// Per leaf of `tree`: (mean T̃ỹ, mean T̃²).
     moments: Vec<(f64, f64)>,
+    /// Local-linear forests only, per leaf: (mean T̃²x, mean T̃ỹx, mean T̃²x²).
+    #[serde(default)]
+    ll_moments: Vec<[f64; 3]>,
     /// With a single effect modifier the leaves are intervals of x: the sorted split
     /// thresholds and the moments of each interval (`cuts.len() + 1` of them), so a row is
     /// located by a binary search over a contiguous array instead of a walk down the tree.
     cuts: Vec<f64>,
     interval_moments: Vec<(f64, f64)>,
+    #[serde(default)]
+    interval_ll: Vec<[f64; 3]>,
     /// Interval of each bin of the forest's bin mapper (one effect modifier only): a value
     /// `v` lies in interval `#{cuts < v}`, and a cut `c = edge[b_c]` is below `v` exactly
     /// when `b_c < bin(v)`, so binned rows need no search.
@@ -94,7 +108,12 @@ struct CausalTree {
 }
 
 impl CausalTree {
-    fn new(tree: Tree, moments: Vec<(f64, f64)>, one_feature_bins: Option<usize>) -> Self {
+    fn new(
+        tree: Tree,
+        moments: Vec<(f64, f64)>,
+        ll_moments: Vec<[f64; 3]>,
+        one_feature_bins: Option<usize>,
+    ) -> Self {
         /// In-order walk: leaves left to right, a node's threshold (and bin) between its
         /// subtrees.
         fn walk(tree: &Tree, i: usize, cuts: &mut Vec<(f64, u8)>, leaves: &mut Vec<usize>) {
@@ -121,22 +140,54 @@ impl CausalTree {
         let intervals = one_feature_bins.is_some()
             && cuts.windows(2).all(|w| w[0].0 < w[1].0 && w[0].1 < w[1].1)
             && cuts.len() < usize::from(u16::MAX);
-        let (interval_moments, bin_interval) = if intervals {
+        let (interval_moments, interval_ll, bin_interval) = if intervals {
             let bins = one_feature_bins.unwrap_or(0);
             let table = (0..bins)
                 .map(|b| cuts.partition_point(|c| usize::from(c.1) < b) as u16)
                 .collect();
-            (leaves.iter().map(|&l| moments[l]).collect(), table)
+            let ll = if ll_moments.is_empty() {
+                Vec::new()
+            } else {
+                leaves.iter().map(|&l| ll_moments[l]).collect()
+            };
+            (leaves.iter().map(|&l| moments[l]).collect(), ll, table)
         } else {
             cuts.clear();
-            (Vec::new(), Vec::new())
+            (Vec::new(), Vec::new(), Vec::new())
         };
         Self {
             tree,
             moments,
+            ll_moments,
             cuts: cuts.into_iter().map(|c| c.0).collect(),
             interval_moments,
+            interval_ll,
             bin_interval,
+        }
+    }
+    /// Index of the row's leaf: into `interval_moments` when `.1`, else into `moments`.
+    fn leaf_index(&self, bin: Option<u8>, x: &[f64]) -> (usize, bool) {
+        match bin {
+            Some(b) if !self.bin_interval.is_empty() => {
+                (usize::from(self.bin_interval[usize::from(b)]), true)
+            }
+            _ if !self.interval_moments.is_empty() => {
+                let v = x[0];
+                let k = if v.is_nan() {
+                    self.cuts.len()
+                } else {
+                    self.cuts.partition_point(|&c| c < v)
+                };
+                (k, true)
+            }
+            _ => (self.tree.leaf_of(x), false),
+        }
+    }
+    /// The local-linear moments of the row's leaf (local-linear forests only).
+    fn leaf_ll(&self, bin: Option<u8>, x: &[f64]) -> [f64; 3] {
+        match self.leaf_index(bin, x) {
+            (k, true) => self.interval_ll[k],
+            (k, false) => self.ll_moments[k],
         }
     }
     fn leaf(&self, x: &[f64]) -> (f64, f64) {
@@ -233,6 +284,23 @@ fn leaf_moments(rule: &MomentRule<'_>, rows: &[u32]) -> (f64, f64) {
     (a / n, b / n)
 }
 
+/// Means of T̃²x, T̃ỹx and T̃²x² over a leaf's estimation rows (the local-linear pieces).
+fn leaf_ll_moments(rule: &MomentRule<'_>, x: &[f64], rows: &[u32]) -> [f64; 3] {
+    if rows.is_empty() {
+        return [0.0; 3];
+    }
+    let mut m = [0.0; 3];
+    for &i in rows {
+        let i = i as usize;
+        let (t, y, v) = (rule.tr[i], rule.yr[i], x[i]);
+        m[0] += t * t * v;
+        m[1] += t * y * v;
+        m[2] += t * t * v * v;
+    }
+    let n = rows.len() as f64;
+    m.map(|v| v / n)
+}
+
 /// A fitted causal forest.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CausalForest {
@@ -244,6 +312,10 @@ pub struct CausalForest {
     in_half: Vec<Vec<bool>>,
     /// The bins of X the trees were grown on.
     mapper: BinMapper,
+    /// Local-linear forests: the training variance of the effect modifier (scales the
+    /// slope penalty).
+    #[serde(default)]
+    x_var: f64,
 }
 
 /// Pointwise forest predictions.
@@ -336,6 +408,18 @@ impl CausalForest {
             yr: y_res,
             tr: t_res,
         };
+        if cfg
+            .local_linear
+            .is_some_and(|l| !(l >= 0.0 && l.is_finite()))
+        {
+            return Err(CausalError::Config(
+                "forest: local_linear penalty must be finite and ≥ 0".into(),
+            ));
+        }
+        // the local-linear moments need the (single) effect modifier of every row
+        let ll_x: Option<Vec<f64>> =
+            (cfg.local_linear.is_some() && x.ncols() == 1).then(|| x.column(0));
+        let x_var = ll_x.as_deref().map_or(0.0, crate::linalg::sd).powi(2);
         let p = x.ncols();
         let mtry = cfg
             .mtry
@@ -368,6 +452,7 @@ impl CausalForest {
                 rule: &rule,
                 params: pr,
                 cfg: c,
+                ll_x: ll_x.as_deref(),
             })
             .collect();
         // per group: its half-sample mask and, per leaf size, its trees
@@ -419,12 +504,21 @@ impl CausalForest {
                 trees,
                 in_half: in_half.clone(),
                 mapper: mapper.clone(),
+                x_var,
             })
             .collect())
     }
 
     pub fn n_trees(&self) -> usize {
         self.trees.len()
+    }
+    /// The slope penalty when the forest predicts local-linearly (one effect modifier and
+    /// [`ForestConfig::local_linear`] set).
+    fn local_linear(&self) -> Option<f64> {
+        self.cfg.local_linear.filter(|_| self.has_local_linear())
+    }
+    fn has_local_linear(&self) -> bool {
+        self.p == 1 && self.trees.iter().all(|t| !t.ll_moments.is_empty())
     }
     pub fn mean_leaves(&self) -> f64 {
         self.trees
@@ -436,7 +530,19 @@ impl CausalForest {
 
     /// θ(x) with pointwise intervals for new rows (all trees).
     pub fn predict(&self, x: MatRef<'_>) -> Result<ForestPrediction, CausalError> {
-        self.predict_impl(x, false, true)
+        self.predict_impl(x, false, true, self.local_linear())
+    }
+
+    /// θ(x) for new rows without intervals, local-linear with penalty `ll` (when the forest
+    /// has the local-linear moments, see [`ForestConfig::local_linear`]) or local-constant
+    /// (`None`): what a tuning grid compares.
+    pub fn predict_theta_with(
+        &self,
+        x: MatRef<'_>,
+        ll: Option<f64>,
+    ) -> Result<ForestPrediction, CausalError> {
+        let ll = ll.filter(|_| self.has_local_linear());
+        self.predict_impl(x, false, false, ll)
     }
 
     /// Out-of-bag θ(x_i) for the training rows: row i uses only the groups whose
@@ -449,7 +555,7 @@ impl CausalForest {
                 x.nrows()
             )));
         }
-        self.predict_impl(x, true, true)
+        self.predict_impl(x, true, true, self.local_linear())
     }
 
     /// [`CausalForest::predict_oob`] without the little-bag variances: θ and the Jacobian
@@ -464,7 +570,7 @@ impl CausalForest {
                 x.nrows()
             )));
         }
-        self.predict_impl(x, true, false)
+        self.predict_impl(x, true, false, self.local_linear())
     }
 
     fn predict_impl(
@@ -472,6 +578,7 @@ impl CausalForest {
         x: MatRef<'_>,
         oob: bool,
         variance: bool,
+        local_linear: Option<f64>,
     ) -> Result<ForestPrediction, CausalError> {
         if x.ncols() != self.p {
             return Err(CausalError::Shape(format!(
@@ -483,6 +590,7 @@ impl CausalForest {
         // one effect modifier, not out of bag: a row's prediction depends on its bin only
         // (every tree looks its leaf up by bin), so predict one row per bin and copy
         if !oob
+            && local_linear.is_none()
             && self.p == 1
             && x.nrows() > 32
             && self.trees.iter().all(|t| !t.bin_interval.is_empty())
@@ -505,7 +613,7 @@ impl CausalForest {
                 which.push(rep_of_bin[b]);
             }
             if 2 * reps.len() <= x.nrows() {
-                let p = self.predict_impl(x.select_rows(&reps).as_ref(), false, variance)?;
+                let p = self.predict_impl(x.select_rows(&reps).as_ref(), false, variance, None)?;
                 let spread = |v: &[f64]| which.iter().map(|&r| v[r]).collect::<Vec<f64>>();
                 return Ok(ForestPrediction {
                     theta: spread(&p.theta),
@@ -527,6 +635,14 @@ impl CausalForest {
             .flat_map_iter(|c| {
                 let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(x.nrows()));
                 let mut leaf = vec![(0.0, 0.0); (hi - lo) * nt];
+                let mut leaf_ll = vec![
+                    [0.0; 3];
+                    if local_linear.is_some() {
+                        (hi - lo) * nt
+                    } else {
+                        0
+                    }
+                ];
                 // one effect modifier: bin the chunk's rows once, trees look their bins up
                 let bins: Vec<Option<u8>> = (lo..hi)
                     .map(|i| {
@@ -538,24 +654,54 @@ impl CausalForest {
                     for i in lo..hi {
                         leaf[(i - lo) * nt + ti] = t.leaf_binned(bins[i - lo], x.row(i));
                     }
+                    if local_linear.is_some() {
+                        for i in lo..hi {
+                            leaf_ll[(i - lo) * nt + ti] = t.leaf_ll(bins[i - lo], x.row(i));
+                        }
+                    }
                 }
                 let mut stats: Vec<(f64, f64)> = Vec::with_capacity(nt);
+                let mut stats_ll: Vec<[f64; 3]> = Vec::new();
                 (lo..hi)
                     .map(|i| {
                         let row = &leaf[(i - lo) * nt..(i - lo + 1) * nt];
+                        let row_ll = if local_linear.is_some() {
+                            &leaf_ll[(i - lo) * nt..(i - lo + 1) * nt]
+                        } else {
+                            &leaf_ll[..0]
+                        };
                         stats.clear();
+                        stats_ll.clear();
                         let mut groups = 0usize;
                         for (gi, mask) in self.in_half.iter().enumerate() {
                             if oob && mask[i] {
                                 continue;
                             }
                             groups += 1;
-                            stats.extend_from_slice(&row[gi * g..(gi * g + g).min(nt)]);
+                            let r = gi * g..(gi * g + g).min(nt);
+                            stats.extend_from_slice(&row[r.clone()]);
+                            if local_linear.is_some() {
+                                stats_ll.extend_from_slice(&row_ll[r]);
+                            }
                         }
                         if stats.is_empty() {
                             // every group saw this row (tiny forests): fall back to all trees
                             stats.extend_from_slice(row);
+                            stats_ll.extend_from_slice(row_ll);
                             groups = self.in_half.len();
+                        }
+                        let x0 = x.row(i)[0];
+                        if let Some(lambda) = local_linear
+                            && !x0.is_nan()
+                        {
+                            let (theta, var, bbar) = local_linear_estimate(
+                                &stats,
+                                &stats_ll,
+                                x0,
+                                lambda * self.x_var,
+                                (variance && g > 1 && groups >= 2).then_some(g),
+                            );
+                            return (theta, var.max(0.0).sqrt(), bbar);
                         }
                         let m = stats.len() as f64;
                         let abar = stats.iter().map(|s| s.0).sum::<f64>() / m;
@@ -582,6 +728,109 @@ impl CausalForest {
             se,
         })
     }
+}
+
+/// The local-linear forest estimate at `x0` from the used trees' leaf moments: θ and the
+/// slope β solve the forest-weighted normal equations of ỹ ≈ T̃ (θ + β (x − x0)),
+///
+/// ```text
+/// [ S_b   S_c      ] [θ]   [S_a]      S_b = mean T̃²,  S_c = mean T̃²(x − x0),
+/// [ S_c   S_f + λ' ] [β] = [S_e],     S_f = mean T̃²(x − x0)², S_a = mean T̃ỹ,
+///                                      S_e = mean T̃ỹ(x − x0),  λ' = `penalty` · S_b,
+/// ```
+///
+/// (the means over trees of the leaf means, i.e. the forest weights α of eq. 13). Returns
+/// (θ, Var θ, S_b); the variance is the (1, 1) element of M⁻¹ V M⁻ᵀ with V the little-bag
+/// covariance of the per-tree estimating equations (`groups` = trees per bag, `None`: no
+/// variance). A singular system falls back to the local-constant θ = S_a / S_b.
+fn local_linear_estimate(
+    stats: &[(f64, f64)],
+    stats_ll: &[[f64; 3]],
+    x0: f64,
+    penalty: f64,
+    groups: Option<usize>,
+) -> (f64, f64, f64) {
+    let m = stats.len() as f64;
+    let mean = |f: &dyn Fn(usize) -> f64| (0..stats.len()).map(f).sum::<f64>() / m;
+    // per tree: the centred moments
+    let centred = |t: usize| {
+        let (a, b) = stats[t];
+        let [c, e, f] = stats_ll[t];
+        (a, b, c - x0 * b, e - x0 * a, f - 2.0 * x0 * c + x0 * x0 * b)
+    };
+    let sa = mean(&|t| centred(t).0);
+    let sb = mean(&|t| centred(t).1).max(1e-300);
+    let sc = mean(&|t| centred(t).2);
+    let se = mean(&|t| centred(t).3);
+    let sf = mean(&|t| centred(t).4) + penalty * sb;
+    let det = sb * sf - sc * sc;
+    // (also catches a NaN determinant)
+    let solvable = det > 1e-12 * sb * sf.abs().max(1e-300);
+    if !solvable {
+        let theta = sa / sb;
+        let var = groups.map_or(0.0, |g| little_bag_variance(stats, g, theta) / (sb * sb));
+        return (theta, var, sb);
+    }
+    let theta = (sa * sf - sc * se) / det;
+    let beta = (sb * se - sc * sa) / det;
+    let Some(g) = groups else {
+        return (theta, 0.0, sb);
+    };
+    // per-tree estimating equations ψ_t = (a − θ b − β c, e − θ c − β f) (centred moments)
+    let psi = |t: usize| {
+        let (a, b, c, e, f) = centred(t);
+        (a - theta * b - beta * c, e - theta * c - beta * f)
+    };
+    let ng = stats.len() / g;
+    if ng < 2 {
+        return (theta, 0.0, sb);
+    }
+    let gm: Vec<(f64, f64)> = (0..ng)
+        .map(|k| {
+            let (mut u, mut v) = (0.0, 0.0);
+            for t in k * g..(k + 1) * g {
+                let p = psi(t);
+                u += p.0;
+                v += p.1;
+            }
+            (u / g as f64, v / g as f64)
+        })
+        .collect();
+    let ou = gm.iter().map(|p| p.0).sum::<f64>() / ng as f64;
+    let ov = gm.iter().map(|p| p.1).sum::<f64>() / ng as f64;
+    let mut between = [0.0; 3];
+    for p in &gm {
+        let (du, dv) = (p.0 - ou, p.1 - ov);
+        between[0] += du * du;
+        between[1] += du * dv;
+        between[2] += dv * dv;
+    }
+    let mut within = [0.0; 3];
+    for (k, p) in gm.iter().enumerate() {
+        for t in k * g..(k + 1) * g {
+            let q = psi(t);
+            let (du, dv) = (q.0 - p.0, q.1 - p.1);
+            within[0] += du * du;
+            within[1] += du * dv;
+            within[2] += dv * dv;
+        }
+    }
+    let between = between.map(|v| v / ng as f64);
+    let within = within.map(|v| v / (ng * (g - 1)) as f64);
+    // Var θ = first row of M⁻¹ applied to V: r = (sf, −sc) / det
+    let (r0, r1) = (sf / det, -sc / det);
+    let quad = |v: [f64; 3]| r0 * r0 * v[0] + 2.0 * r0 * r1 * v[1] + r1 * r1 * v[2];
+    let corrected = quad([
+        between[0] - within[0] / g as f64,
+        between[1] - within[1] / g as f64,
+        between[2] - within[2] / g as f64,
+    ]);
+    let var = if corrected > 0.0 {
+        corrected
+    } else {
+        quad(between)
+    };
+    (theta, var, sb)
 }
 
 /// Bootstrap of little bags on the moment ψ_b = a_b − θ b_b of each tree, grouped in
@@ -618,6 +867,8 @@ struct Grower<'a> {
     rule: &'a MomentRule<'a>,
     params: &'a TreeParams,
     cfg: &'a ForestConfig,
+    /// Local-linear forests: the effect modifier of every training row.
+    ll_x: Option<&'a [f64]>,
 }
 
 impl Grower<'_> {
@@ -675,9 +926,16 @@ impl Grower<'_> {
         let moments = (0..tree.n_leaves())
             .map(|l| leaf_moments(self.rule, tree.leaf_samples(l)))
             .collect();
+        let ll = match self.ll_x {
+            Some(x) => (0..tree.n_leaves())
+                .map(|l| leaf_ll_moments(self.rule, x, tree.leaf_samples(l)))
+                .collect(),
+            None => Vec::new(),
+        };
         CausalTree::new(
             tree.without_leaf_samples(),
             moments,
+            ll,
             (self.data.n_features() == 1).then(|| self.data.n_bins(0)),
         )
     }
@@ -846,6 +1104,99 @@ mod tests {
                 assert_eq!(one.upper[0].to_bits(), all.upper[i].to_bits());
             }
         }
+    }
+
+    /// A linear effect θ(x) = 2x on x ~ U(0, 1): the local-constant forest flattens the
+    /// slope at the edges of X; the local-linear estimate removes much of that bias (edge
+    /// RMSE 0.060 vs 0.094, coverage 0.80 vs 0.77), and tends to the local-constant one as
+    /// the penalty grows.
+    #[test]
+    fn local_linear_removes_the_edge_bias_of_a_sloped_effect() {
+        let mut r = rng(8, 9, 2);
+        let n = 2000;
+        let mut x = Mat::zeros(n, 1);
+        let (mut y, mut t, mut truth) = (Vec::new(), Vec::new(), Vec::new());
+        for i in 0..n {
+            let x0: f64 = r.random();
+            x.set(i, 0, x0);
+            let ti: f64 = StandardNormal.sample(&mut r);
+            let e: f64 = StandardNormal.sample(&mut r);
+            t.push(ti);
+            y.push(2.0 * x0 * ti + 0.5 * e);
+            truth.push(2.0 * x0);
+        }
+        let lc_cfg = ForestConfig {
+            n_trees: 200,
+            min_leaf: 50,
+            ..ForestConfig::default()
+        };
+        let ll_cfg = ForestConfig {
+            local_linear: Some(0.1),
+            ..lc_cfg.clone()
+        };
+        let lc = CausalForest::fit(x.as_ref(), &y, &t, &lc_cfg, 2).unwrap();
+        let ll = CausalForest::fit(x.as_ref(), &y, &t, &ll_cfg, 2).unwrap();
+        let (plc, pll) = (
+            lc.predict_oob(x.as_ref()).unwrap(),
+            ll.predict_oob(x.as_ref()).unwrap(),
+        );
+        // the same trees: the local-constant estimate of the local-linear forest is lc's
+        assert_eq!(
+            ll.predict_theta_with(x.as_ref(), None).unwrap().theta,
+            lc.predict_theta_with(x.as_ref(), None).unwrap().theta
+        );
+        let edge: Vec<usize> = (0..n)
+            .filter(|&i| (x.get(i, 0) - 0.5).abs() > 0.4)
+            .collect();
+        let rmse = |p: &ForestPrediction, rows: &[usize]| {
+            (rows
+                .iter()
+                .map(|&i| (p.theta[i] - truth[i]).powi(2))
+                .sum::<f64>()
+                / rows.len() as f64)
+                .sqrt()
+        };
+        let (e_lc, e_ll) = (rmse(&plc, &edge), rmse(&pll, &edge));
+        assert!(
+            e_ll < 0.7 * e_lc,
+            "edge RMSE: local-linear {e_ll}, local-constant {e_lc}"
+        );
+        let cover = |p: &ForestPrediction| {
+            (0..n)
+                .filter(|&i| p.lower[i] <= truth[i] && truth[i] <= p.upper[i])
+                .count() as f64
+                / n as f64
+        };
+        // pointwise intervals of both ignore the smoothing bias; less bias, better coverage
+        let (c_lc, c_ll) = (cover(&plc), cover(&pll));
+        assert!(
+            c_ll > c_lc && c_ll > 0.75,
+            "coverage: local-linear {c_ll}, local-constant {c_lc}"
+        );
+        assert!(pll.se.iter().all(|s| s.is_finite() && *s > 0.0));
+        // a huge penalty pins the slope at zero: the local-constant estimate
+        let flat = CausalForest::fit(
+            x.as_ref(),
+            &y,
+            &t,
+            &ForestConfig {
+                local_linear: Some(1e12),
+                ..lc_cfg.clone()
+            },
+            2,
+        )
+        .unwrap()
+        .predict_oob(x.as_ref())
+        .unwrap();
+        for i in 0..n {
+            assert!((flat.theta[i] - plc.theta[i]).abs() < 1e-6, "row {i}");
+        }
+        // configuration errors
+        let bad = ForestConfig {
+            local_linear: Some(-1.0),
+            ..lc_cfg
+        };
+        assert!(CausalForest::fit(x.as_ref(), &y, &t, &bad, 2).is_err());
     }
 
     #[test]
