@@ -359,6 +359,24 @@ fn column<'a>(table: &'a FeatureTable, name: &str) -> Result<&'a [f64], CausalEr
     Ok(c)
 }
 
+/// The random stream of a treatment's analysis: its place in the paper's list
+/// ([`cautraj_core::table::TREATMENTS`]), or for another column a hash of its name (FNV-1a,
+/// high bit set so it never meets the list's). Seeding by the treatment rather than by its
+/// position in the request makes `--treatments bt_vy2` reproduce `bt_vy2` of the full run.
+fn treatment_stream(name: &str) -> u64 {
+    match cautraj_core::table::TREATMENTS
+        .iter()
+        .position(|t| *t == name)
+    {
+        Some(k) => k as u64,
+        None => {
+            name.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+                (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+            }) | (1 << 63)
+        }
+    }
+}
+
 fn r2(target: &[f64], res: &[f64]) -> f64 {
     let v = sd(target);
     if v <= 0.0 {
@@ -388,8 +406,9 @@ pub fn analyse_with_progress(
     let y_raw = column(table, &cfg.outcome)?;
     let y_scale = ColumnScale::fit(&cfg.outcome, y_raw, cfg.scale)?;
     let y = y_scale.apply_all(y_raw);
-    // treatments run in parallel; every random draw is seeded by the treatment index and
-    // the results are gathered in input order, so the output does not depend on scheduling
+    // treatments run in parallel; every random draw is seeded by the treatment (its
+    // `treatment_stream`) and the results are gathered in input order, so the output does
+    // not depend on scheduling, nor a treatment's estimate on the others requested with it
     let one = |k: usize, tname: &str| -> Result<(TreatmentEffects, Vec<String>), CausalError> {
         let mut warnings = Vec::new();
         let step = |s: &'static str| {
@@ -401,7 +420,7 @@ pub fn analyse_with_progress(
             })
         };
         step("prepare");
-        let seed = sub_seed(cfg.seed, 0xA11, k as u64);
+        let seed = sub_seed(cfg.seed, 0xA11, treatment_stream(tname));
         let x_names: Vec<String> = cfg.effect_modifiers.get(tname).cloned().ok_or_else(|| {
             CausalError::Config(format!("no effect modifiers configured for `{tname}`"))
         })?;

@@ -8,7 +8,8 @@
 //!   [`tree::SplitRule`] (relabel the node's samples, score a split from per-bin sufficient
 //!   statistics, leaf estimate), sampling strategies (bootstrap, subsampling, clusters,
 //!   honesty, little bags), forest weights; rayon across trees or features, bit-identical for
-//!   a seed whatever the thread count;
+//!   a seed whatever the thread count; [`tree::grow_trees`] grows the trees of several
+//!   limits (a leaf-size grid) on the same samples at once, sharing their common nodes;
 //! - **gradient boosting** ([`gbm`]; XGBoost-style second order, squared loss) and a **random
 //!   forest** ([`rf`]; bootstrap, mtry, OOB) on that engine;
 //! - **SVR** ([`svr`]; RBF, ε-insensitive) fitted by smartcore on standardised inputs;
