@@ -4,6 +4,7 @@
 //! (argument parsing, progress bars, summary tables, exit codes). No pipeline logic lives
 //! here beyond composing the stages; library crates never depend on this one.
 
+mod config;
 mod effects;
 mod extract;
 mod figures;
@@ -50,6 +51,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Print a command's default settings as JSON (to edit and pass back with `--config`).
+    Config(config::ConfigArgs),
     /// Find lane changes in highD, CitySim, NGSIM or exiD data and write the feature table.
     Extract(extract::ExtractArgs),
     /// Average and conditional causal effects (GPS, DML + causal forest) with refuters.
@@ -73,6 +76,7 @@ enum Command {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Config(a) => config::run(&a),
         Command::Extract(a) => extract::run(&a),
         Command::Simulate(a) => simulate::run(&a),
         Command::Risk(a) => risk::run(&a),

@@ -108,6 +108,51 @@ fn risk_scores_pairs() {
     assert!(header.ends_with("rol,re_i,re_j,is"), "{header}");
 }
 
+/// `cautraj config X` prints X's defaults; fed back with `--config` they change nothing.
+#[test]
+fn printed_defaults_feed_back_unchanged() {
+    let out = tempfile::tempdir().unwrap();
+    let cfg = out.path().join("risk.json");
+    succeeded(
+        &bin()
+            .args(["config", "risk", "--out"])
+            .arg(&cfg)
+            .output()
+            .unwrap(),
+    );
+    let stdout = succeeded(&bin().args(["config", "risk"]).output().unwrap());
+    assert_eq!(std::fs::read_to_string(&cfg).unwrap(), stdout);
+    let score = |extra: &[&std::ffi::OsStr], name: &str| {
+        let p = out.path().join(name);
+        succeeded(
+            &bin()
+                .args(["risk", "--in"])
+                .arg(fixtures().join("risk/pairs.csv"))
+                .arg("--out")
+                .arg(&p)
+                .args(extra)
+                .output()
+                .unwrap(),
+        );
+        std::fs::read(&p).unwrap()
+    };
+    assert_eq!(
+        score(&[], "default.csv"),
+        score(&["--config".as_ref(), cfg.as_os_str()], "from_file.csv")
+    );
+    let effects: serde_json::Value = serde_json::from_str(&succeeded(
+        &bin().args(["config", "effects"]).output().unwrap(),
+    ))
+    .unwrap();
+    assert_eq!(effects["dml"]["folds"], 5);
+    assert_eq!(effects["adjustment"], "confounders");
+    let err = failed(&bin().args(["config", "nonsense"]).output().unwrap());
+    assert!(
+        err.contains("possible values") && err.contains("effects"),
+        "{err}"
+    );
+}
+
 #[test]
 fn simulate_then_extract() {
     let dir = tempfile::tempdir().unwrap();
