@@ -12,8 +12,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::dml::{
-    DmlConfig, DmlFit, FinalStage, Nuisance, RegressorNuisance, Residuals, Ridge, final_stage,
-    forest_fixed, linear_final, residualise,
+    DmlConfig, FinalStage, Nuisance, RegressorNuisance, Residuals, Ridge, final_stage,
+    forest_fixed_ate, linear_final, residualise,
 };
 use crate::error::CausalError;
 use crate::gps::{GpsConfig, gps_estimate};
@@ -528,10 +528,12 @@ pub fn analyse_with_progress(
             }),
             FinalStage::Linear => PlaceboStage::Linear,
         };
-        let refit_fixed = |xm: MatRef<'_>, r: &Residuals, s: u64| -> Result<DmlFit, CausalError> {
+        // the refuters' statistic is the ATE: the forest refit skips the pointwise
+        // variances (`forest_fixed_ate` equals `forest_fixed(..).ate` bit for bit)
+        let refit_ate = |xm: MatRef<'_>, r: &Residuals, s: u64| -> Result<f64, CausalError> {
             match cfg.dml.final_stage {
-                FinalStage::Forest => forest_fixed(xm, r, &tuned, cfg.dml.level, s, Vec::new()),
-                FinalStage::Linear => linear_final(xm, r, cfg.dml.level),
+                FinalStage::Forest => forest_fixed_ate(xm, r, &tuned, cfg.dml.level, s),
+                FinalStage::Linear => Ok(linear_final(xm, r, cfg.dml.level)?.ate),
             }
         };
         step("dml placebo");
@@ -573,7 +575,7 @@ pub fn analyse_with_progress(
                     cfg.dml.folds,
                     s,
                 )?;
-                e.push(refit_fixed(x.as_ref(), &r2, s)?.ate);
+                e.push(refit_ate(x.as_ref(), &r2, s)?);
             }
             Some(summarise_refit(
                 "random_common_cause",
@@ -602,7 +604,7 @@ pub fn analyse_with_progress(
                     cfg.dml.folds,
                     s,
                 )?;
-                e.push(refit_fixed(xs.as_ref(), &r2, s)?.ate);
+                e.push(refit_ate(xs.as_ref(), &r2, s)?);
             }
             Some(summarise_refit("data_subset", fit.ate, fit.ate_se, e))
         } else {
