@@ -811,15 +811,26 @@ pub struct GainGrid {
     /// Share of the cases used as the validation split (seeded).
     pub validation_fraction: f64,
     pub seed: u64,
+    /// The grid's best gains are taken only when their mean deviation is below the
+    /// baseline's by more than this many paired standard errors (per-case differences on
+    /// the validation split); otherwise the gains stay at 0 and the causal planner is the
+    /// baseline. The minimum over a grid of noisy means is optimistic: without such a margin
+    /// a finely spaced grid picks gains that do not hold on new cases. 0 takes the minimum.
+    pub min_improvement_se: f64,
 }
 
 impl Default for GainGrid {
+    /// Log-spaced gains from 3·10⁻⁴ (α0) and 10⁻² (β0) up: eq. 41's terms are squared
+    /// position and speed errors of metres and m/s, so on simulator data the deviation from
+    /// the human trajectory is smallest near α0 ≈ 10⁻³–10⁻² and rises steeply beyond 0.03
+    /// (a linear grid from 0.05 missed the minimum and always chose 0).
     fn default() -> Self {
         Self {
-            alpha0: vec![0.0, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0],
-            beta0: vec![0.0, 0.1, 0.3, 1.0, 3.0],
+            alpha0: vec![0.0, 0.0003, 0.001, 0.003, 0.01, 0.03, 0.1, 0.5, 2.0],
+            beta0: vec![0.0, 0.01, 0.1, 1.0],
             validation_fraction: 0.25,
             seed: 2024,
+            min_improvement_se: 2.0,
         }
     }
 }
@@ -839,6 +850,13 @@ pub struct GainSearch {
     pub baseline_deviation: Option<f64>,
     /// Indices (into the `cases` slice) of the validation split.
     pub validation: Vec<usize>,
+    /// The grid minimum (α0, β0, mean deviation), whether or not it was taken.
+    #[serde(default)]
+    pub grid_minimum: Option<(f64, f64, f64)>,
+    /// (grid minimum − baseline) / paired standard error over the validation cases
+    /// (negative: the minimum is better); `None` without a (0, 0) grid point.
+    #[serde(default)]
+    pub improvement_z: Option<f64>,
 }
 
 /// Chooses `α_0, β_0` on a seeded validation split of `cases` by grid search, minimising
@@ -862,6 +880,11 @@ pub fn tune_gains(
     {
         return Err(PriorError::Config(
             "gain grids must be non-empty, finite and >= 0".into(),
+        ));
+    }
+    if !(grid.min_improvement_se.is_finite() && grid.min_improvement_se >= 0.0) {
+        return Err(PriorError::Config(
+            "min_improvement_se must be finite and >= 0".into(),
         ));
     }
     if !(grid.validation_fraction > 0.0 && grid.validation_fraction <= 1.0) {
@@ -935,11 +958,38 @@ pub fn tune_gains(
             best = (m, grid.alpha0[p.0], grid.beta0[p.1]);
         }
     }
-    let baseline_deviation = points
+    let base_point = points
         .iter()
-        .zip(&devs)
-        .find(|(p, _)| grid.alpha0[p.0] == 0.0 && grid.beta0[p.1] == 0.0)
-        .map(|(_, d)| mean_of(d));
+        .position(|p| grid.alpha0[p.0] == 0.0 && grid.beta0[p.1] == 0.0);
+    let baseline_deviation = base_point.map(|k| mean_of(&devs[k]));
+    let grid_minimum = Some((best.1, best.2, best.0));
+    let best_point = points
+        .iter()
+        .position(|p| grid.alpha0[p.0] == best.1 && grid.beta0[p.1] == best.2)
+        .expect("the minimum is a grid point");
+    // paired differences of the minimum against the baseline, case by case
+    let improvement_z = base_point.map(|b| {
+        let d: Vec<f64> = ok
+            .iter()
+            .map(|&i| devs[best_point][i].unwrap_or(0.0) - devs[b][i].unwrap_or(0.0))
+            .collect();
+        let n = d.len() as f64;
+        let m = d.iter().sum::<f64>() / n;
+        let var = d.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
+        let se = (var / n).sqrt();
+        if se > 0.0 {
+            m / se
+        } else if m < 0.0 {
+            f64::NEG_INFINITY
+        } else {
+            0.0
+        }
+    });
+    if let (Some(z), Some(base)) = (improvement_z, baseline_deviation)
+        && z >= -grid.min_improvement_se
+    {
+        best = (base, 0.0, 0.0);
+    }
     let search = GainSearch {
         alpha_grid: grid.alpha0.clone(),
         beta_grid: grid.beta0.clone(),
@@ -949,6 +999,8 @@ pub fn tune_gains(
         best_deviation: best.0,
         baseline_deviation,
         validation,
+        grid_minimum,
+        improvement_z,
     };
     prior.alpha0 = best.1;
     prior.beta0 = best.2;

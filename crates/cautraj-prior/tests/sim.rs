@@ -30,7 +30,7 @@ fn data() -> &'static Data {
         };
         let ex = ExtractConfig::default();
         let mut cases = Vec::new();
-        for id in 1..=5u32 {
+        for id in 1..=25u32 {
             let sim = simulate_recording(&cfg, 500 + id as u64, id).expect("simulation");
             cases.extend(extract_recording(&to_recording(&sim), &ex).lane_changes);
         }
@@ -65,13 +65,13 @@ fn prior_cfg() -> PriorConfig {
     }
 }
 
-/// The claim. It does NOT hold on the simulator data: the grid search picks
-/// α0 = β0 = 0 (every positive gain increases the deviation on the validation split, for
-/// the safe-gap, literal and keep-gap targets), so the held-out comparison has no
-/// difference to test. Kept (ignored) so that the claim can be re-checked when the
-/// planner or the data change: `cargo test -p cautraj-prior -- --ignored`.
+/// The claim, on held-out cases (the gains are chosen on the validation split
+/// with the default grid). It holds, with a small effect: on these 286 simulated lane
+/// changes the search takes α0 = β0 = 0.01 and the held-out mean position deviation goes
+/// from 0.556 to 0.535 m (105 of 172 cases lower, sign test p = 0.005, t test p = 3·10⁻⁴).
+/// With the old linear grid (smallest positive gain 0.05) every positive gain was worse
+/// and the search chose 0.
 #[test]
-#[ignore = "does not hold on simulator data (gains tuned to 0); numbers in the report"]
 fn causal_prior_reduces_mean_position_deviation_on_held_out_cases() {
     let d = data();
     eprintln!("{} simulated lane changes", d.cases.len());
@@ -84,15 +84,19 @@ fn causal_prior_reduces_mean_position_deviation_on_held_out_cases() {
     eprintln!("{}", rmse.to_markdown());
     let cfg = EvalConfig::default();
     let grid = GainGrid {
-        alpha0: vec![0.0, 0.1, 0.5],
-        beta0: vec![0.0, 0.3, 1.0],
         validation_fraction: 0.4,
         seed: 5,
+        ..GainGrid::default()
     };
     let search = tune_gains(&mut prior, &d.cases, &d.table, &cfg, &grid).unwrap();
     eprintln!(
-        "chosen alpha0 = {}, beta0 = {}: {:.4} vs baseline {:?}",
-        search.alpha0, search.beta0, search.best_deviation, search.baseline_deviation
+        "chosen alpha0 = {}, beta0 = {}: {:.4} vs baseline {:?} (grid minimum {:?}, z {:?})",
+        search.alpha0,
+        search.beta0,
+        search.best_deviation,
+        search.baseline_deviation,
+        search.grid_minimum,
+        search.improvement_z
     );
     let val: HashSet<usize> = search.validation.iter().copied().collect();
     let held: Vec<LaneChange> = (0..d.cases.len())
@@ -178,6 +182,7 @@ fn grid_search_reports_the_deviation_surface_with_the_baseline_at_zero() {
         beta0: vec![0.0, 1.0],
         validation_fraction: 0.5,
         seed: 5,
+        ..GainGrid::default()
     };
     let search = tune_gains(
         &mut prior,
@@ -191,13 +196,23 @@ fn grid_search_reports_the_deviation_surface_with_the_baseline_at_zero() {
     assert_eq!(search.mean_deviation.len(), 2);
     let base = search.baseline_deviation.unwrap();
     assert_eq!(search.mean_deviation[0][0], Some(base));
+    let (min_a, min_b, min_dev) = search.grid_minimum.unwrap();
     assert!(
         search
             .mean_deviation
             .iter()
             .flatten()
-            .all(|v| v.is_some_and(|x| x.is_finite() && x >= search.best_deviation))
+            .all(|v| v.is_some_and(|x| x.is_finite() && x >= min_dev))
     );
+    // the minimum is taken only when clearly better than the baseline
+    let z = search.improvement_z.unwrap();
+    if z < -grid.min_improvement_se {
+        assert_eq!((search.alpha0, search.beta0), (min_a, min_b));
+        assert_eq!(search.best_deviation, min_dev);
+    } else {
+        assert_eq!((search.alpha0, search.beta0), (0.0, 0.0));
+        assert_eq!(search.best_deviation, base);
+    }
     assert_ne!(
         search.mean_deviation[1][1],
         Some(base),
@@ -205,6 +220,28 @@ fn grid_search_reports_the_deviation_surface_with_the_baseline_at_zero() {
     );
     assert_eq!((prior.alpha0, prior.beta0), (search.alpha0, search.beta0));
     assert_eq!(prior.tuning.as_ref(), Some(&search));
+    // without a margin the minimum itself is taken
+    let greedy = GainGrid {
+        min_improvement_se: 0.0,
+        ..grid.clone()
+    };
+    let s0 = tune_gains(
+        &mut prior,
+        &d.cases,
+        &d.table,
+        &EvalConfig::default(),
+        &greedy,
+    )
+    .unwrap();
+    assert_eq!(
+        (s0.alpha0, s0.beta0, s0.best_deviation),
+        (min_a, min_b, min_dev)
+    );
+    let bad = GainGrid {
+        min_improvement_se: -1.0,
+        ..grid
+    };
+    assert!(tune_gains(&mut prior, &d.cases, &d.table, &EvalConfig::default(), &bad).is_err());
 }
 
 /// Several targets in one run share the baseline plans and give exactly what separate

@@ -955,8 +955,28 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
             })
             .collect(),
     );
-    if search.alpha0 == 0.0 && search.beta0 == 0.0 {
-        r.p("The search chose α0 = β0 = 0: every positive gain moved the plans further from the human trajectories, so below the causal-prior planner is the baseline (identical columns), not a failure of the run.");
+    let z = search
+        .improvement_z
+        .map_or("–".into(), |z| format!("{z:.2}"));
+    match search.grid_minimum {
+        Some((a0, b0, dev))
+            if search.alpha0 == 0.0 && search.beta0 == 0.0 && (a0, b0) != (0.0, 0.0) =>
+        {
+            r.p(format!(
+                "The grid minimum (α0 = {a0}, β0 = {b0}, {} m) is not below the baseline by more than {} paired standard errors over the validation cases (z = {z}), so the search keeps α0 = β0 = 0: below, the causal-prior planner is the baseline (identical columns), not a failure of the run.",
+                num(dev, 3),
+                grid.min_improvement_se
+            ));
+        }
+        _ if search.alpha0 == 0.0 && search.beta0 == 0.0 => {
+            r.p("The search chose α0 = β0 = 0: every positive gain moved the plans further from the human trajectories, so below the causal-prior planner is the baseline (identical columns), not a failure of the run.");
+        }
+        _ => {
+            r.p(format!(
+                "The chosen gains improve on the baseline by z = {z} paired standard errors over the validation cases (at least {} required).",
+                grid.min_improvement_se
+            ));
+        }
     }
 
     r.h(

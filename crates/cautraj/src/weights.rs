@@ -81,6 +81,12 @@ pub fn run(a: &WeightsArgs) -> Result<()> {
             s.baseline_deviation
                 .map_or("n/a".into(), |d| format!("{d:.3} m"))
         );
+        if let (Some((a0, b0, dev)), Some(z)) = (s.grid_minimum, s.improvement_z) {
+            println!(
+                "grid minimum α0 = {a0}, β0 = {b0}, {dev:.3} m: z = {z:.2} paired standard errors against the baseline ({} required to take it)",
+                -grid.min_improvement_se
+            );
+        }
     }
     let json = serde_json::to_vec_pretty(&prior)?;
     cautraj_ingest::output::write_atomic(&a.out, |f| {
