@@ -6,6 +6,12 @@
 //! Estimation settings are the defaults; only the refit counts of the refuters are reduced
 //! (placebo 30, GPS bootstrap 50, no common-cause / subset refits) to keep the debug-build
 //! test short — they do not enter the accuracy figures.
+//!
+//! The targets hold at this seed (0), not at every seed: over seeds 0–4 (measured
+//! 2026-12-13 with `examples/benchmark_effects.rs`) the mean CATE r was 0.874, 0.905, 0.881,
+//! 0.844, 0.895 and the mean coverage 0.915, 0.894, 0.874, 0.904, 0.914, with one ATE
+//! interval missing (bt_vy2, seed 2). Eight nominal 95 % intervals all hold in only about
+//! two runs of three, so the all-eight target is itself seed-dependent.
 
 mod common;
 
