@@ -973,7 +973,7 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
         }
         _ => {
             r.p(format!(
-                "The chosen gains improve on the baseline by z = {z} paired standard errors over the validation cases (at least {} required).",
+                "The chosen gains beat the baseline on the validation cases: z = {z} paired standard errors of the per-case difference (−{} or lower required).",
                 grid.min_improvement_se
             ));
         }
