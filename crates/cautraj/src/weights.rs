@@ -83,8 +83,8 @@ pub fn run(a: &WeightsArgs) -> Result<()> {
         );
         if let (Some((a0, b0, dev)), Some(z)) = (s.grid_minimum, s.improvement_z) {
             println!(
-                "grid minimum α0 = {a0}, β0 = {b0}, {dev:.3} m: z = {z:.2} paired standard errors against the baseline ({} required to take it)",
-                -grid.min_improvement_se
+                "grid minimum α0 = {a0}, β0 = {b0}, {dev:.3} m: z = {z:.2} paired standard errors against the baseline (−{} or lower required to take it)",
+                grid.min_improvement_se
             );
         }
     }
