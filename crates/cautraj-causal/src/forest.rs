@@ -548,6 +548,11 @@ impl CausalForest {
     /// Out-of-bag θ(x_i) for the training rows: row i uses only the groups whose
     /// half-sample excludes it (honest out-of-sample effects and variances).
     pub fn predict_oob(&self, x: MatRef<'_>) -> Result<ForestPrediction, CausalError> {
+        self.check_training_rows(x)?;
+        self.predict_impl(x, true, true, self.local_linear())
+    }
+
+    fn check_training_rows(&self, x: MatRef<'_>) -> Result<(), CausalError> {
         if x.nrows() != self.n_train {
             return Err(CausalError::Shape(format!(
                 "out-of-bag prediction needs the {} training rows, got {}",
@@ -555,7 +560,7 @@ impl CausalForest {
                 x.nrows()
             )));
         }
-        self.predict_impl(x, true, true, self.local_linear())
+        Ok(())
     }
 
     /// [`CausalForest::predict_oob`] without the little-bag variances: θ and the Jacobian
@@ -563,13 +568,7 @@ impl CausalForest {
     /// points). What a statistic of θ alone needs, e.g. the doubly robust ATE of a placebo
     /// refit.
     pub fn predict_oob_theta(&self, x: MatRef<'_>) -> Result<ForestPrediction, CausalError> {
-        if x.nrows() != self.n_train {
-            return Err(CausalError::Shape(format!(
-                "out-of-bag prediction needs the {} training rows, got {}",
-                self.n_train,
-                x.nrows()
-            )));
-        }
+        self.check_training_rows(x)?;
         self.predict_impl(x, true, false, self.local_linear())
     }
 
@@ -750,19 +749,23 @@ fn local_linear_estimate(
     penalty: f64,
     groups: Option<usize>,
 ) -> (f64, f64, f64) {
-    let m = stats.len() as f64;
-    let mean = |f: &dyn Fn(usize) -> f64| (0..stats.len()).map(f).sum::<f64>() / m;
     // per tree: the centred moments
     let centred = |t: usize| {
         let (a, b) = stats[t];
         let [c, e, f] = stats_ll[t];
         (a, b, c - x0 * b, e - x0 * a, f - 2.0 * x0 * c + x0 * x0 * b)
     };
-    let sa = mean(&|t| centred(t).0);
-    let sb = mean(&|t| centred(t).1).max(1e-300);
-    let sc = mean(&|t| centred(t).2);
-    let se = mean(&|t| centred(t).3);
-    let sf = mean(&|t| centred(t).4) + penalty * sb;
+    let mut sums = [0.0; 5];
+    for t in 0..stats.len() {
+        let (a, b, c, e, f) = centred(t);
+        for (s, v) in sums.iter_mut().zip([a, b, c, e, f]) {
+            *s += v;
+        }
+    }
+    let m = stats.len() as f64;
+    let [sa, sb, sc, se, sf] = sums.map(|v| v / m);
+    let sb = sb.max(1e-300);
+    let sf = sf + penalty * sb;
     let det = sb * sf - sc * sc;
     // (also catches a NaN determinant)
     let solvable = det > 1e-12 * sb * sf.abs().max(1e-300);
@@ -915,7 +918,7 @@ impl Grower<'_> {
                 estimation: est_rows,
                 keep_leaf_samples: true,
             },
-            &mut SplitMix64::new(tseed),
+            &SplitMix64::new(tseed),
         )
         .into_iter()
         .map(|t| g.causal_tree(t))

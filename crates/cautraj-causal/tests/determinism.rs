@@ -1,17 +1,16 @@
 //! The analysis runs treatments, folds, refits and trees in parallel; every random draw is
-//! seeded by its task index and results are gathered in a fixed order, so the output must
-//! not depend on the number of threads.
+//! seeded by its task (treatment, fold, refit, tree) and results are gathered in a fixed
+//! order, so the output must depend neither on the number of threads nor on which other
+//! treatments are analysed.
 
 mod common;
 
 use cautraj_causal::analysis::NuisanceConfig;
 use cautraj_causal::{CausalConfig, analyse};
 
-#[test]
-fn analysis_is_identical_on_one_and_two_threads() {
-    let table = common::read_table(&common::fixture("benchmark_n880.csv"));
+/// Small but complete settings: gradient-boosted nuisances, tuned forest, placebo refits.
+fn small_config(placebo: usize) -> CausalConfig {
     let mut cfg = CausalConfig::default();
-    // small but complete: gradient-boosted nuisances, tuned forest, placebo refits
     cfg.nuisance = match cfg.nuisance {
         NuisanceConfig::Gbm(p) => {
             NuisanceConfig::Gbm(cautraj_learn::GbmParams { n_trees: 20, ..p })
@@ -23,8 +22,15 @@ fn analysis_is_identical_on_one_and_two_threads() {
     cfg.dml.tune.min_leaf = vec![10, 50];
     cfg.dml.tune.sample_fraction = vec![0.35];
     cfg.gps.bootstrap = 10;
-    cfg.refute.placebo = 4;
+    cfg.refute.placebo = placebo;
     cfg.refute.placebo_trees = 10;
+    cfg
+}
+
+#[test]
+fn analysis_is_identical_on_one_and_two_threads() {
+    let table = common::read_table(&common::fixture("benchmark_n880.csv"));
+    let cfg = small_config(4);
     let treatments = ["lc_vx2", "fo_vy2", "bt_vy2"];
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new()
@@ -41,20 +47,7 @@ fn analysis_is_identical_on_one_and_two_threads() {
 #[test]
 fn a_treatments_estimate_does_not_depend_on_the_others_requested() {
     let table = common::read_table(&common::fixture("benchmark_n880.csv"));
-    let mut cfg = CausalConfig::default();
-    cfg.nuisance = match cfg.nuisance {
-        NuisanceConfig::Gbm(p) => {
-            NuisanceConfig::Gbm(cautraj_learn::GbmParams { n_trees: 20, ..p })
-        }
-        other => other,
-    };
-    cfg.dml.forest.n_trees = 40;
-    cfg.dml.tune.n_trees = 10;
-    cfg.dml.tune.min_leaf = vec![10, 50];
-    cfg.dml.tune.sample_fraction = vec![0.35];
-    cfg.gps.bootstrap = 10;
-    cfg.refute.placebo = 2;
-    cfg.refute.placebo_trees = 10;
+    let cfg = small_config(2);
     let alone = analyse(&table, &["bt_vy2"], &cfg).expect("analysis");
     let with_others = analyse(&table, &["fo_vy2", "lc_vx2", "bt_vy2"], &cfg).expect("analysis");
     let json = |a: &cautraj_causal::Analysis| {

@@ -651,38 +651,17 @@ pub fn grow_trees<R: SplitRule + ?Sized>(
     samples: &[u32],
     params: &[TreeParams],
     opts: &GrowOptions<'_>,
-    rng: &mut SplitMix64,
+    rng: &SplitMix64,
 ) -> Vec<Tree> {
-    let n_allowed = match opts.features {
-        Some(fs) => {
-            let mut v: Vec<usize> = fs
-                .iter()
-                .copied()
-                .filter(|&f| f < data.n_features())
-                .collect();
-            v.sort_unstable();
-            v.dedup();
-            v.len()
-        }
-        None => data.n_features(),
-    };
+    let n_allowed = allowed_features(opts, data.n_features()).len();
     let shareable = rule.relabel_per_node()
         && params.len() > 1
         && !samples.is_empty()
         && params.iter().all(|p| p.mtry.is_none_or(|m| m >= n_allowed));
     if !shareable {
-        let start = rng.clone();
         return params
             .iter()
-            .enumerate()
-            .map(|(i, p)| {
-                let mut r = start.clone();
-                let t = grow_tree(mapper, data, rule, samples, p, opts, &mut r);
-                if i + 1 == params.len() {
-                    *rng = r;
-                }
-                t
-            })
+            .map(|p| grow_tree(mapper, data, rule, samples, p, opts, &mut rng.clone()))
             .collect();
     }
     let mut bs: Vec<Builder<'_, R>> = params
@@ -869,6 +848,20 @@ fn grow_shared<R: SplitRule + ?Sized>(bs: &mut [Builder<'_, R>]) {
     }
 }
 
+/// The features a tree may split on: `opts.features` below `p`, sorted and deduplicated
+/// (all `p` without a list).
+fn allowed_features(opts: &GrowOptions<'_>, p: usize) -> Vec<usize> {
+    match opts.features {
+        Some(fs) => {
+            let mut v: Vec<usize> = fs.iter().copied().filter(|&f| f < p).collect();
+            v.sort_unstable();
+            v.dedup();
+            v
+        }
+        None => (0..p).collect(),
+    }
+}
+
 /// The smallest admissible child of a node of `n` samples.
 fn min_child(params: &TreeParams, n: usize) -> usize {
     params
@@ -895,15 +888,7 @@ impl<'a, R: SplitRule + ?Sized> Builder<'a, R> {
         offsets.push(total);
         let k = rule.n_stats();
         let count_stat = rule.count_statistic().filter(|&j| j < k);
-        let allowed: Vec<usize> = match opts.features {
-            Some(fs) => {
-                let mut v: Vec<usize> = fs.iter().copied().filter(|&f| f < p).collect();
-                v.sort_unstable();
-                v.dedup();
-                v
-            }
-            None => (0..p).collect(),
-        };
+        let allowed = allowed_features(opts, p);
         Builder {
             data,
             rule,
@@ -2002,7 +1987,7 @@ mod tests {
                     &samples,
                     &params,
                     &opts,
-                    &mut SplitMix64::new(seed),
+                    &SplitMix64::new(seed),
                 );
                 assert_eq!(shared.len(), params.len());
                 for (pr, tree) in params.iter().zip(&shared) {

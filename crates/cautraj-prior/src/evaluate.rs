@@ -975,8 +975,7 @@ pub fn tune_gains(
             .collect();
         let n = d.len() as f64;
         let m = d.iter().sum::<f64>() / n;
-        let var = d.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
-        let se = (var / n).sqrt();
+        let se = std(&d) / n.sqrt();
         if se > 0.0 {
             m / se
         } else if m < 0.0 {
