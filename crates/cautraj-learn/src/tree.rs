@@ -1665,6 +1665,27 @@ impl SplitRule for RegressionRule<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The regression rule relabelled at every node (no histogram subtraction, the causal
+    /// forest's path through the engine).
+    struct PerNode<'a>(RegressionRule<'a>);
+    impl SplitRule for PerNode<'_> {
+        fn n_stats(&self) -> usize {
+            2
+        }
+        fn relabel_per_node(&self) -> bool {
+            true
+        }
+        fn relabel(&self, s: &[u32], o: &mut [f64]) -> bool {
+            self.0.relabel(s, o)
+        }
+        fn split_gain(&self, p: NodeStats, l: NodeStats, r: NodeStats) -> Option<f64> {
+            self.0.split_gain(p, l, r)
+        }
+        fn leaf_value(&self, s: &[u32]) -> f64 {
+            self.0.leaf_value(s)
+        }
+    }
     use cautraj_core::Mat;
 
     fn sse(y: &[f64]) -> f64 {
@@ -1855,24 +1876,6 @@ mod tests {
     fn histogram_and_sorted_paths_agree() {
         // n above SMALL_NODE uses histograms at the root; compare with a tree built from a
         // copy that forces the sorted path everywhere through per-node relabeling
-        struct PerNode<'a>(RegressionRule<'a>);
-        impl SplitRule for PerNode<'_> {
-            fn n_stats(&self) -> usize {
-                2
-            }
-            fn relabel_per_node(&self) -> bool {
-                true
-            }
-            fn relabel(&self, s: &[u32], o: &mut [f64]) -> bool {
-                self.0.relabel(s, o)
-            }
-            fn split_gain(&self, p: NodeStats, l: NodeStats, r: NodeStats) -> Option<f64> {
-                self.0.split_gain(p, l, r)
-            }
-            fn leaf_value(&self, s: &[u32]) -> f64 {
-                self.0.leaf_value(s)
-            }
-        }
         let mut rng = SplitMix64::new(5);
         let n = 300;
         let x: Vec<f64> = (0..n * 2).map(|_| rng.below(40) as f64).collect();
@@ -1920,24 +1923,6 @@ mod tests {
     /// honesty, balance limits, depth limits, small nodes and duplicated samples.
     #[test]
     fn shared_growth_equals_growing_each_tree() {
-        struct PerNode<'a>(RegressionRule<'a>);
-        impl SplitRule for PerNode<'_> {
-            fn n_stats(&self) -> usize {
-                2
-            }
-            fn relabel_per_node(&self) -> bool {
-                true
-            }
-            fn relabel(&self, s: &[u32], o: &mut [f64]) -> bool {
-                self.0.relabel(s, o)
-            }
-            fn split_gain(&self, p: NodeStats, l: NodeStats, r: NodeStats) -> Option<f64> {
-                self.0.split_gain(p, l, r)
-            }
-            fn leaf_value(&self, s: &[u32]) -> f64 {
-                self.0.leaf_value(s)
-            }
-        }
         for seed in 0..12u64 {
             let mut rng = SplitMix64::new(seed);
             let n = 200 + 150 * (seed as usize % 4);
