@@ -90,6 +90,26 @@ fn main() {
             e.dml.min_leaf.unwrap_or(0),
             e.dml.sample_fraction.unwrap_or(0.0),
         );
+        // coverage by quintile of the (first) effect modifier: bias shows at the edges
+        if let Some(x) = e.x.first().and_then(|m| table.column(m).ok()) {
+            let mut order: Vec<usize> = (0..x.len()).collect();
+            order.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
+            let q: Vec<String> = order
+                .chunks(order.len().div_ceil(5))
+                .map(|c| {
+                    let hit = c
+                        .iter()
+                        .filter(|&&i| lo[i].min(hi[i]) <= tc[i] && tc[i] <= lo[i].max(hi[i]))
+                        .count();
+                    format!("{:.2}", hit as f64 / c.len() as f64)
+                })
+                .collect();
+            println!(
+                "         coverage by quintile of {}: {}",
+                e.x[0],
+                q.join(" ")
+            );
+        }
         println!(
             "         r2 y {:.3} r2 t {:.3}  corr {:+.3}  rcc max Δ/se {:.2}  subset max Δ/se {:.2}  {}",
             e.dml.r2_outcome,
