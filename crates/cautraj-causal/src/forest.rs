@@ -307,6 +307,9 @@ fn leaf_ll_moments(rule: &MomentRule<'_>, x: &[f64], rows: &[u32]) -> [f64; 3] {
     m.map(|v| v / n)
 }
 
+/// One row's (θ, se, Jacobian).
+type RowPrediction = (f64, f64, f64);
+
 /// A fitted causal forest.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CausalForest {
@@ -667,7 +670,7 @@ impl CausalForest {
     /// groups gives every row its own θ and variance (the same quantities as the row-by-row
     /// [`little_bag_variance`], up to rounding). Expanding around θ₀ (close to every row's
     /// θ) keeps the quadratics free of cancellation.
-    fn oob_by_bin(&self, x: MatRef<'_>, variance: bool) -> Vec<(f64, f64, f64)> {
+    fn oob_by_bin(&self, x: MatRef<'_>, variance: bool) -> Vec<RowPrediction> {
         let g = self.cfg.group_size.max(1);
         let nb = self.mapper.n_bins(0);
         // rows by bin; NaN rows (one leaf per tree, reached by the tree walk) get bin `nb`
@@ -720,7 +723,7 @@ impl CausalForest {
                 self.qq += s.qq;
             }
         }
-        let per_bin: Vec<Vec<(usize, (f64, f64, f64))>> = rows_of
+        let per_bin: Vec<Vec<(usize, RowPrediction)>> = rows_of
             .par_iter()
             .enumerate()
             .filter(|(_, rows)| !rows.is_empty())
@@ -808,7 +811,7 @@ impl CausalForest {
         oob: bool,
         variance: bool,
         local_linear: Option<f64>,
-    ) -> Vec<(f64, f64, f64)> {
+    ) -> Vec<RowPrediction> {
         let g = self.cfg.group_size.max(1);
         // rows in chunks, trees in the outer loop of a chunk (one tree's nodes stay in cache
         // while it routes the chunk's rows); per row the trees are then read in tree order
