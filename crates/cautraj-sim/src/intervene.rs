@@ -396,16 +396,36 @@ where
     )
 }
 
-fn effects_impl<F>(
+/// What a caller measured on the two re-runs of one (case, treatment) pair: the +δ and −δ
+/// windows (`None` where the re-run failed or the measurement was not possible).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairMeasurement<M> {
+    /// Index of the case in the baseline's lane-change log.
+    pub case: usize,
+    pub treatment: Treatment,
+    pub delta: f64,
+    pub plus: Option<M>,
+    pub minus: Option<M>,
+}
+
+/// Re-runs every (case, treatment) pair with the shifts +δ and −δ and applies `measure` to
+/// each intervened window: the building block of the true effects, for callers that need
+/// more of the re-runs than the outcome (for example how the other stage-2 variables respond
+/// to the treatment). `every` keeps only the frames that are multiples of it
+/// ([`intervene_batch_every`]; [`crate::recording::DECIMATION`] for a `measure` that reads
+/// the 5 Hz road-frame recording). Results are in (case, treatment) order; an invalid δ
+/// (not finite or ≤ 0) gives no pairs.
+pub fn measure_interventions<M, F>(
     baseline: &SimOutput,
     cases: &[usize],
     treatments: &[Treatment],
     delta: f64,
     every: u32,
-    eval: F,
-) -> Vec<TrueEffect>
+    measure: F,
+) -> Vec<PairMeasurement<M>>
 where
-    F: Fn(&SimOutput, &LaneChangeLogEntry, Treatment) -> Option<(f64, Option<f64>)> + Sync,
+    M: Send,
+    F: Fn(&SimOutput, &LaneChangeLogEntry, Treatment) -> Option<M> + Sync,
 {
     if !(delta.is_finite() && delta > 0.0) {
         return Vec::new();
@@ -423,20 +443,48 @@ where
         }
     }
     let runs = intervene_batch_every(baseline, &reqs, every);
-    let ys: Vec<Option<(f64, Option<f64>)>> = runs
+    let mut ms: Vec<Option<M>> = runs
         .par_iter()
         .zip(reqs.par_iter())
         .map(|(r, q)| {
             let sim = r.as_ref().ok()?;
             let case = baseline.lane_changes.get(q.case)?;
-            eval(sim, case, q.treatment)
-                .filter(|(y, t)| y.is_finite() && t.is_none_or(|t| t.is_finite()))
+            measure(sim, case, q.treatment)
         })
         .collect();
-    reqs.chunks(2)
-        .zip(ys.chunks(2))
-        .filter_map(|(q, y)| {
-            let ((yp, tp), (ym, tm)) = (y[0]?, y[1]?);
+    let mut out = Vec::with_capacity(reqs.len() / 2);
+    let mut it = ms.drain(..);
+    for q in reqs.chunks(2) {
+        let (plus, minus) = (it.next().flatten(), it.next().flatten());
+        out.push(PairMeasurement {
+            case: q[0].case,
+            treatment: q[0].treatment,
+            delta,
+            plus,
+            minus,
+        });
+    }
+    out
+}
+
+fn effects_impl<F>(
+    baseline: &SimOutput,
+    cases: &[usize],
+    treatments: &[Treatment],
+    delta: f64,
+    every: u32,
+    eval: F,
+) -> Vec<TrueEffect>
+where
+    F: Fn(&SimOutput, &LaneChangeLogEntry, Treatment) -> Option<(f64, Option<f64>)> + Sync,
+{
+    let pairs = measure_interventions(baseline, cases, treatments, delta, every, |sim, case, t| {
+        eval(sim, case, t).filter(|(y, t)| y.is_finite() && t.is_none_or(|t| t.is_finite()))
+    });
+    pairs
+        .into_iter()
+        .filter_map(|p| {
+            let ((yp, tp), (ym, tm)) = (p.plus?, p.minus?);
             let denom = match (tp, tm) {
                 (Some(a), Some(b)) => a - b,
                 _ => 2.0 * delta,
@@ -444,12 +492,12 @@ where
             if denom.abs() < 1e-9 {
                 return None;
             }
-            let case = &baseline.lane_changes[q[0].case];
+            let case = &baseline.lane_changes[p.case];
             Some(TrueEffect {
-                case: q[0].case,
+                case: p.case,
                 vehicle: case.vehicle,
                 crossing_frame: case.crossing_frame,
-                treatment: q[0].treatment.name(),
+                treatment: p.treatment.name(),
                 delta,
                 y_plus: yp,
                 y_minus: ym,

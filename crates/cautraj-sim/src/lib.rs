@@ -41,8 +41,9 @@ pub use highd::{
     HighdFiles, SimulationRecord, resimulate, simulated_recordings, to_highd_files, write_highd,
 };
 pub use intervene::{
-    InterventionRequest, Treatment, TrueEffect, intervene, intervene_batch, intervene_batch_every,
-    true_effects, true_effects_measured, true_effects_measured_5hz,
+    InterventionRequest, PairMeasurement, Treatment, TrueEffect, intervene, intervene_batch,
+    intervene_batch_every, measure_interventions, true_effects, true_effects_measured,
+    true_effects_measured_5hz,
 };
 pub use ngsim::{append_ngsim_csv, to_ngsim_csv, to_ngsim_txt};
 pub use output::{LaneChangeLogEntry, SimOutput, SimTrack, TrackRow};

@@ -21,7 +21,7 @@ use crate::effects::{run_analysis, write_analysis};
 use crate::extract::{build_risk, progress};
 use crate::figures::{self, BoxGroup, Line};
 use crate::report::{Report, num};
-use crate::truth::{Deltas, recording_truth};
+use crate::truth::{CaseTruth, Deltas, Responses, recording_truth};
 use cautraj_prior::{
     EvalConfig, GainGrid, PriorConfig, TargetMode, evaluate_targets, train_prior, tune_gains,
     write_figures,
@@ -98,8 +98,9 @@ pub struct TreatmentSummary {
 struct Data {
     source: String,
     extraction: Extraction,
-    /// True effects per case key (recording, lcv, crossing sample), per treatment.
-    truth: Option<HashMap<(u32, u32, i64), Vec<f64>>>,
+    /// True effects (and stage-2 responses) per case key (recording, lcv, crossing sample),
+    /// per treatment.
+    truth: Option<HashMap<(u32, u32, i64), Vec<CaseTruth>>>,
     recordings: usize,
 }
 
@@ -179,10 +180,7 @@ fn simulate_data(
             ex.merge(e);
             for (k, row) in keys.iter().zip(eff) {
                 if row.iter().all(Option::is_some) {
-                    truth.insert(
-                        key(k),
-                        row.into_iter().map(|v| v.unwrap_or(f64::NAN)).collect(),
-                    );
+                    truth.insert(key(k), row.into_iter().flatten().collect());
                 }
             }
         }
@@ -231,6 +229,54 @@ fn pearson(a: &[f64], b: &[f64]) -> f64 {
         sbb += (y - mb).powi(2);
     }
     sab / (saa * sbb).sqrt()
+}
+
+/// Which of the paper graph's stage-2 adjustment variables move when the simulator shifts
+/// the treatment: the evidence for (or against) adjusting for them.
+fn response_section(r: &mut Report, resp: &Responses, analysis: &cautraj_causal::Analysis) {
+    let mut rows = Vec::new();
+    for te in &analysis.treatments {
+        let t = te.treatment.as_str();
+        let st2: Vec<&String> =
+            te.w.iter()
+                .filter(|w| cautraj_core::table::TABLE2_COLUMNS.contains(&w.as_str()))
+                .collect();
+        // (name, response, its standard error, |z|), most significant first
+        let mut moved: Vec<(String, f64, f64, f64)> = st2
+            .iter()
+            .filter_map(|w| {
+                let x = resp.get(t, w)?;
+                Some((w.to_string(), x.mean, x.se, (x.mean / x.se).abs()))
+            })
+            .filter(|m| m.3 > 3.0)
+            .collect();
+        moved.sort_by(|a, b| b.3.total_cmp(&a.3));
+        let top: Vec<String> = moved
+            .iter()
+            .take(3)
+            .map(|(w, m, se, _)| format!("`{w}` {} ± {}", num(*m, 3), num(*se, 3)))
+            .collect();
+        rows.push(vec![
+            format!("`{t}`"),
+            st2.len().to_string(),
+            moved.len().to_string(),
+            if top.is_empty() {
+                "–".into()
+            } else {
+                top.join(", ")
+            },
+        ]);
+    }
+    r.p("Measured on the simulator's re-runs: each lane change is re-simulated with the treatment shifted by ±δ from the start of stage 2, and every stage-2 column is measured again (`effects/stage2_responses.csv`, dW/dT per case). A column that moves is a descendant of the treatment, which the paper's graph assumes it is not; adjusting for it blocks part of the effect. *Responding*: mean response more than 3 standard errors from 0 over the cases. The most significant are shown as mean dW/dT ± standard error, in raw units (e.g. m per m/s for a gap's response to a speed).");
+    r.table(
+        &[
+            "treatment",
+            "stage-2 variables in the paper graph's adjustment set",
+            "responding",
+            "most significant responses (dW/dT)",
+        ],
+        rows,
+    );
 }
 
 fn mean(v: &[f64]) -> f64 {
@@ -398,7 +444,7 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
                 table
                     .ids
                     .iter()
-                    .map(|id| m.get(&key(id)).map_or(f64::NAN, |r| r[j]))
+                    .map(|id| m.get(&key(id)).map_or(f64::NAN, |r| r[j].effect))
                     .collect()
             })
             .collect()
@@ -410,6 +456,22 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
             t.push_column(&format!("true_cate_{name}"), c.clone())?;
         }
         cautraj_ingest::write_table_csv(&a.out.join("effects/true_effects.csv"), &t)?;
+    }
+    // how the stage-2 columns respond to each treatment, over the table's cases
+    let responses: Option<Responses> = data.truth.as_ref().map(|m| {
+        let mut r = Responses::new(&Treatment::PAPER);
+        for row in table.ids.iter().filter_map(|id| m.get(&key(id))) {
+            for (j, c) in row.iter().enumerate() {
+                r.add(j, c);
+            }
+        }
+        r
+    });
+    if let Some(r) = &responses {
+        let csv = r.to_csv();
+        cautraj_ingest::output::write_atomic(&a.out.join("effects/stage2_responses.csv"), |f| {
+            std::io::Write::write_all(f, csv.as_bytes()).map_err(|e| e.to_string())
+        })?;
     }
 
     // 4. an example plan of the baseline MPC (Fig. 11)
@@ -747,6 +809,9 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
     );
     for w in &pre.warnings {
         r.p(format!("Warning (pre-treatment): {w}"));
+    }
+    if let Some(resp) = &responses {
+        response_section(&mut r, resp, &analysis);
     }
     let groups: Vec<BoxGroup> = analysis
         .treatments

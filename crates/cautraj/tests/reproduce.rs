@@ -41,6 +41,18 @@ fn quick_reproduction_writes_a_complete_report() {
     ] {
         assert!(md.contains(section), "missing {section}");
     }
+    // simulated data: the measured responses of the adjusted stage-2 variables, one row
+    // per treatment
+    let resp = md
+        .split("| treatment | stage-2 variables in the paper graph's adjustment set |")
+        .nth(1)
+        .expect("stage-2 response table");
+    let rows: Vec<&str> = resp
+        .lines()
+        .skip(2) // rest of the header line, separator
+        .take_while(|l| l.starts_with("| `"))
+        .collect();
+    assert_eq!(rows.len(), 8, "{rows:#?}");
     for fig in [
         "causal_graph.svg",
         "fig09_placebo.svg",
@@ -70,6 +82,7 @@ fn quick_reproduction_writes_a_complete_report() {
         "effects/cate.csv",
         "effects/graph.dot",
         "effects/true_effects.csv",
+        "effects/stage2_responses.csv",
         "effects_pre_treatment/effects.json",
         "extract/lane_changes.parquet",
     ] {

@@ -1,6 +1,7 @@
 //! The estimators against the simulator's interventional truth (statistical test, seeded):
 //! simulate → extract → true effects → `cautraj effects` with the paper's graph and with the
-//! pre-treatment adjustment set, both compared with the true average effects.
+//! pre-treatment adjustment set, both compared with the true average effects; and the
+//! measured responses of the stage-2 columns to each treatment (`truth --responses`).
 
 mod common;
 use common::{bin, succeeded};
@@ -54,7 +55,15 @@ fn pre_treatment_adjustment_recovers_the_simulator_truth() {
         "sim.json",
     ]);
     run(&["extract", "--highd", "sim", "--out", "ex"]);
-    run(&["truth", "--sim", "sim", "--out", "truth.csv"]);
+    run(&[
+        "truth",
+        "--sim",
+        "sim",
+        "--out",
+        "truth.csv",
+        "--responses",
+        "responses.csv",
+    ]);
     let table = "ex/lane_changes.parquet";
     run(&[
         "effects",
@@ -103,6 +112,53 @@ fn pre_treatment_adjustment_recovers_the_simulator_truth() {
         }
     }
     eprintln!("intervals holding the truth: {holds:?}; sum of |z|: {abs_z:?}");
+
+    // the stage-2 responses: a treatment's own column moves by exactly 1 per unit, and some
+    // stage-2 variables of the paper graph's adjustment set move with the treatment (which
+    // is why that set misses the interventional truth)
+    let resp = std::fs::read_to_string(d.join("responses.csv")).unwrap();
+    let mut lines = resp.lines();
+    assert_eq!(lines.next(), Some("treatment,variable,n,mean,se"));
+    let rows: Vec<(String, String, usize, f64, f64)> = lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (
+                f[0].to_string(),
+                f[1].to_string(),
+                f[2].parse().unwrap(),
+                f[3].parse().unwrap(),
+                f[4].parse().unwrap(),
+            )
+        })
+        .collect();
+    let n_truth = truth.nrows();
+    for t in cautraj_core::table::TREATMENTS {
+        let own = rows.iter().find(|r| r.0 == t && r.1 == t).expect("own row");
+        assert_eq!(own.2, n_truth, "{t}");
+        assert!((own.3 - 1.0).abs() < 1e-9 && own.4 < 1e-9, "{own:?}");
+    }
+    let effects: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("paper/effects.json")).unwrap()).unwrap();
+    let mut responding = 0;
+    for te in effects["treatments"].as_array().unwrap() {
+        let t = te["treatment"].as_str().unwrap();
+        for w in te["w"].as_array().unwrap() {
+            let w = w.as_str().unwrap();
+            if let Some(r) = rows.iter().find(|r| r.0 == t && r.1 == w)
+                && (r.3 / r.4).abs() > 3.0
+            {
+                responding += 1;
+                eprintln!(
+                    "{t}: adjusted for {w}, which responds: {:+.4} ± {:.4}",
+                    r.3, r.4
+                );
+            }
+        }
+    }
+    assert!(
+        responding >= 4,
+        "{responding} responding adjustment variables"
+    );
     // nominal 95 % intervals: at most one miss in eight
     assert!(holds[1] >= 7, "pre-treatment: {holds:?}");
     // and closer to the truth than the paper's graph, in standard errors
