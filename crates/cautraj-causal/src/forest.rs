@@ -1368,14 +1368,14 @@ mod tests {
         }
     }
 
-    /// The debiased little-bag variance is positive, tends to the plain correction when
-    /// the signal dominates, and is between that and the raw between-group variance.
+    /// The debiased little-bag variance is positive, never below the plain correction, and
+    /// tends to it when the signal dominates.
     #[test]
     fn debiased_variance_is_positive_and_tends_to_the_plain_correction() {
         // signal dominates: the plain correction
         let v = debiased_variance(1.0, 0.1, 400);
         assert!((v - 0.9).abs() < 1e-12, "{v}");
-        // noise swamps the signal: still positive, never above the raw between variance
+        // noise swamps the signal: still positive, and at least the plain correction
         for (between, noise) in [(1.0, 1.0), (1.0, 2.0), (0.5, 0.6), (1e-3, 1.0), (0.0, 1.0)] {
             let v = debiased_variance(between, noise, 200);
             assert!(v > 0.0 && v.is_finite(), "{between} {noise}: {v}");
@@ -1393,7 +1393,7 @@ mod tests {
             .map(|k| debiased_variance(k as f64 * 0.1, 1.0, 100))
             .collect();
         assert!(vs.windows(2).all(|w| w[0] < w[1]), "{vs:?}");
-        // no noise and no signal: zero; NaN-free on degenerate input
+        // no noise and no signal: zero
         assert_eq!(debiased_variance(0.0, 0.0, 10), 0.0);
     }
 

@@ -19,7 +19,6 @@ use cautraj_sim::{
     simulated_recordings, to_recording,
 };
 use clap::Args;
-use serde::Serialize;
 
 use crate::extract::progress;
 
@@ -72,7 +71,7 @@ pub struct CaseTruth {
 
 /// Responses of the stage-2 columns to each treatment, accumulated over cases: per
 /// (treatment, column) the count, mean and standard error of dW/dT.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Responses {
     pub treatments: Vec<String>,
     pub variables: Vec<String>,
@@ -82,7 +81,7 @@ pub struct Responses {
 }
 
 /// One (treatment, column) entry of [`Responses`].
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Response {
     pub n: usize,
     /// Mean dW/dT over the cases (raw units of W per unit of T).
