@@ -279,6 +279,29 @@ fn response_section(r: &mut Report, resp: &Responses, analysis: &cautraj_causal:
     );
 }
 
+/// Means of `y` over `bins` quantile bins of `x` (ranks split into equal runs; ties in
+/// rank order): per case (the mean over the *other* cases of its bin, the mean over its
+/// whole bin). The leave-one-out mean is an honest prediction of `y` from `x` alone.
+fn binned_means(x: &[f64], y: &[f64], bins: usize) -> (Vec<f64>, Vec<f64>) {
+    let n = x.len();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
+    let (mut loo, mut own) = (vec![f64::NAN; n], vec![f64::NAN; n]);
+    for c in order.chunks(n.div_ceil(bins.max(1)).max(1)) {
+        let sum: f64 = c.iter().map(|&i| y[i]).sum();
+        let m = c.len() as f64;
+        for &i in c {
+            own[i] = sum / m;
+            loo[i] = if c.len() > 1 {
+                (sum - y[i]) / (m - 1.0)
+            } else {
+                f64::NAN
+            };
+        }
+    }
+    (loo, own)
+}
+
 fn mean(v: &[f64]) -> f64 {
     v.iter().sum::<f64>() / v.len().max(1) as f64
 }
@@ -754,12 +777,28 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
             num(pl(&te.dml.placebo), 3),
             num(te.dml.r2_treatment, 3),
         ]);
+        // what an effect of X alone can reach: the truth's own binned mean on X
+        let (ceiling, r_binned) = match (truth, te.x.first().and_then(|c| table.column(c).ok())) {
+            (Some(tc), Some(x)) => {
+                let idx: Vec<usize> = (0..tc.len())
+                    .filter(|&i| tc[i].is_finite() && x[i].is_finite())
+                    .collect();
+                let xs: Vec<f64> = idx.iter().map(|&i| x[i]).collect();
+                let tr: Vec<f64> = idx.iter().map(|&i| tc[i]).collect();
+                let th: Vec<f64> = idx.iter().map(|&i| te.cate.theta[i]).collect();
+                let (loo, own) = binned_means(&xs, &tr, 10);
+                (pearson(&loo, &tr), pearson(&th, &own))
+            }
+            _ => (f64::NAN, f64::NAN),
+        };
         cate_rows.push(vec![
             format!("`{tname}`"),
             num(PAPER_CATE_MEAN[j], 2),
             num(mean(&te.cate.theta), 3),
             num(truth_norm, 3),
             num(r_cate, 3),
+            num(ceiling, 3),
+            num(r_binned, 3),
             num(cover, 3),
         ]);
     }
@@ -845,10 +884,15 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
             "our CATE mean",
             "true ATE",
             "Pearson r (θ, truth)",
+            "ceiling of that r",
+            "Pearson r (θ, binned truth)",
             "95 % interval coverage",
         ],
         cate_rows,
     );
+    if truth_cols.is_some() {
+        r.p("The per-case truth is one re-run's finite difference: it varies with everything about the case, not only with the effect modifier X that θ(x) is a function of. *Ceiling*: the Pearson r of the truth with its own mean over the other cases of the same decile of X (leave one out), which is about the best any function of X alone can reach. *Binned truth*: the truth's mean per decile of X, what θ(x) estimates; r with it says how well θ tracks the effect's dependence on X. Coverage is of the per-case truth, so it also counts the case-to-case spread the intervals are not meant to cover.");
+    }
     let panels: Vec<(String, Vec<f64>, Option<f64>)> = analysis
         .treatments
         .iter()
@@ -1130,4 +1174,37 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
     }
     println!("wrote {}", a.out.join("report.md").display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn binned_means_are_per_quantile_bin_and_leave_one_out() {
+        // x out of order; two bins of three: {0, 1, 2} and {3, 4, 5} by x
+        let x = [5.0, 0.0, 4.0, 1.0, 3.0, 2.0];
+        let y = [6.0, 1.0, 5.0, 2.0, 4.0, 3.0];
+        let (loo, own) = binned_means(&x, &y, 2);
+        // low bin: y 1, 2, 3 (mean 2); high bin: y 4, 5, 6 (mean 5)
+        assert_eq!(own, vec![5.0, 2.0, 5.0, 2.0, 5.0, 2.0]);
+        // leave one out: the mean of the other two of the bin
+        assert_eq!(loo, vec![4.5, 2.5, 5.0, 2.0, 5.5, 1.5]);
+        // a y that depends on x only through its bin has a leave-one-out r near 1 ...
+        let x: Vec<f64> = (0..200).map(|i| i as f64).collect();
+        let y: Vec<f64> = x
+            .iter()
+            .map(|v| (v / 20.0).floor() + 0.01 * (v * 7.3).sin())
+            .collect();
+        let (loo, _) = binned_means(&x, &y, 10);
+        assert!(pearson(&loo, &y) > 0.99);
+        // ... and pure noise one near 0 (leave one out does not reward overfitting)
+        let noise: Vec<f64> = x
+            .iter()
+            .map(|v| (v * 12.9898).sin() * 43758.5453 % 1.0)
+            .collect();
+        let (loo, own) = binned_means(&x, &noise, 10);
+        assert!(pearson(&loo, &noise) < 0.15, "{}", pearson(&loo, &noise));
+        assert!(pearson(&own, &noise) > pearson(&loo, &noise));
+    }
 }
