@@ -14,7 +14,8 @@
 //!   split maximising Σ_children (Σ ρ)² / n_child is chosen, with a minimum leaf size and a
 //!   balance rule (each child gets at least `alpha` of the parent's rows);
 //! * variance: the between-group variance of the per-group moment, minus the within-group
-//!   Monte-Carlo part, over the squared Jacobian Σ α T̃² — pointwise normal intervals.
+//!   Monte-Carlo part (debiased to stay positive), over the squared Jacobian Σ α T̃² —
+//!   pointwise normal intervals.
 //!
 //! The trees are grown by cautraj-learn's histogram tree engine
 //! ([`cautraj_learn::tree::grow_tree`]) with the residual-moment [`SplitRule`] below
