@@ -1060,7 +1060,7 @@ fn debiased_variance(between: f64, noise: f64, groups: usize) -> f64 {
     }
     let z = c / se;
     // Φ(z) = erfc(−z/√2)/2; for z ≪ 0 the ratio φ/Φ tends to −z (Mills), keep it finite
-    let cdf = 0.5 * libm::erfc(-z * std::f64::consts::FRAC_1_SQRT_2);
+    let cdf = 0.5 * statrs::function::erf::erfc(-z * std::f64::consts::FRAC_1_SQRT_2);
     let pdf = (-0.5 * z * z).exp() / (2.0 * std::f64::consts::PI).sqrt();
     if cdf < 1e-300 {
         // posterior mean of a normal truncated far in its tail: ≈ se / |z|

@@ -145,53 +145,12 @@ pub fn quantile_sorted(s: &[f64], q: f64) -> f64 {
     s[lo] + (h - lo as f64) * (s[hi] - s[lo])
 }
 
-/// Standard normal quantile (Acklam's rational approximation, |error| < 1.2e-9 after one
-/// Newton step is not needed for interval levels).
-#[allow(clippy::excessive_precision)]
+/// Standard normal quantile (statrs' inverse CDF); `p` clamped to [1e-15, 1 − 1e-15] so
+/// the tails stay finite.
 pub fn norm_quantile(p: f64) -> f64 {
+    use statrs::distribution::{ContinuousCDF, Normal};
     let p = p.clamp(1e-15, 1.0 - 1e-15);
-    const A: [f64; 6] = [
-        -3.969683028665376e1,
-        2.209460984245205e2,
-        -2.759285104469687e2,
-        1.383577518672690e2,
-        -3.066479806614716e1,
-        2.506628277459239,
-    ];
-    const B: [f64; 5] = [
-        -5.447609879822406e1,
-        1.615858368580409e2,
-        -1.556989798598866e2,
-        6.680131188771972e1,
-        -1.328068155288572e1,
-    ];
-    const C: [f64; 6] = [
-        -7.784894002430293e-3,
-        -3.223964580411365e-1,
-        -2.400758277161838,
-        -2.549732539343734,
-        4.374664141464968,
-        2.938163982698783,
-    ];
-    const D: [f64; 4] = [
-        7.784695709041462e-3,
-        3.224671290700398e-1,
-        2.445134137142996,
-        3.754408661907416,
-    ];
-    let plow = 0.02425;
-    if p < plow {
-        let q = (-2.0 * p.ln()).sqrt();
-        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
-            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
-    } else if p <= 1.0 - plow {
-        let q = p - 0.5;
-        let r = q * q;
-        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
-            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
-    } else {
-        -norm_quantile(1.0 - p)
-    }
+    Normal::standard().inverse_cdf(p)
 }
 
 #[cfg(test)]
@@ -226,7 +185,9 @@ mod tests {
 
     #[test]
     fn stats_helpers() {
-        assert!((norm_quantile(0.975) - 1.959964).abs() < 1e-5);
+        assert!((norm_quantile(0.975) - 1.959_963_984_540_054).abs() < 1e-12);
+        assert!((norm_quantile(0.025) + 1.959_963_984_540_054).abs() < 1e-12);
+        assert!(norm_quantile(0.0).is_finite() && norm_quantile(1.0).is_finite());
         assert!((norm_quantile(0.5)).abs() < 1e-9);
         assert!((quantile(&[3.0, 1.0, 2.0], 0.5) - 2.0).abs() < 1e-12);
         assert!((pearson(&[1.0, 2.0, 3.0], &[2.0, 4.0, 6.5]) - 0.997_949).abs() < 1e-5);
