@@ -804,22 +804,29 @@ mod tests {
         assert!(cov as f64 / 800.0 > 0.9);
     }
 
-    #[test]
-    fn forest_dml_recovers_the_ate_and_tunes() {
-        let (x, f, y, t, th) = plm(800, 4);
-        let ridge = RegressorNuisance(Ridge { lambda: 1e-3 }, "ridge");
-        let res = residualise(&y, &t, f.as_ref(), &ridge, &ridge, 5, 1).unwrap();
-        let cfg = DmlConfig {
+    /// A 200-tree forest final stage tuned with 40-tree forests; `local_linear`: the
+    /// tuner's local-linear candidate.
+    fn small_forest_config(local_linear: Option<f64>) -> DmlConfig {
+        DmlConfig {
             forest: ForestConfig {
                 n_trees: 200,
                 ..ForestConfig::default()
             },
             tune: TuneConfig {
                 n_trees: 40,
+                local_linear,
                 ..TuneConfig::default()
             },
             ..DmlConfig::default()
-        };
+        }
+    }
+
+    #[test]
+    fn forest_dml_recovers_the_ate_and_tunes() {
+        let (x, f, y, t, th) = plm(800, 4);
+        let ridge = RegressorNuisance(Ridge { lambda: 1e-3 }, "ridge");
+        let res = residualise(&y, &t, f.as_ref(), &ridge, &ridge, 5, 1).unwrap();
+        let cfg = small_forest_config(None);
         let fit = forest_final(x.as_ref(), &res, &cfg, 3).unwrap();
         let truth = mean(&th);
         assert!(
@@ -841,18 +848,7 @@ mod tests {
         let (x, f, y, t, th) = plm(1500, 6);
         let ridge = RegressorNuisance(Ridge { lambda: 1e-3 }, "ridge");
         let res = residualise(&y, &t, f.as_ref(), &ridge, &ridge, 5, 1).unwrap();
-        let cfg = DmlConfig {
-            forest: ForestConfig {
-                n_trees: 200,
-                ..ForestConfig::default()
-            },
-            tune: TuneConfig {
-                n_trees: 40,
-                local_linear: Some(0.1),
-                ..TuneConfig::default()
-            },
-            ..DmlConfig::default()
-        };
+        let cfg = small_forest_config(Some(0.1));
         let fit = forest_final(x.as_ref(), &res, &cfg, 3).unwrap();
         assert_eq!(fit.local_linear, Some(0.1), "{:?}", fit.tuning);
         assert_eq!(fit.method, "dml_causal_forest_local_linear");

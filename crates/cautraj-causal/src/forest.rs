@@ -1223,24 +1223,39 @@ mod tests {
         assert_eq!(f, f2);
     }
 
+    /// Residual-scale data on one coarse-grid feature (ties and empty bins):
+    /// x = ⌊U · levels⌋ / per, T ~ N(0, 1), ỹ = θ(x) T + noise · N(0, 1); seeded by
+    /// (`seed`, `stream`).
+    fn grid_data(
+        n: usize,
+        seed: u64,
+        stream: u64,
+        levels: f64,
+        per: f64,
+        noise: f64,
+        theta: impl Fn(f64) -> f64,
+    ) -> (Mat, Vec<f64>, Vec<f64>) {
+        let mut r = rng(seed, 9, stream);
+        let mut x = Mat::zeros(n, 1);
+        let (mut y, mut t) = (Vec::new(), Vec::new());
+        for i in 0..n {
+            let x0 = (r.random::<f64>() * levels).floor() / per;
+            x.set(i, 0, x0);
+            let ti: f64 = StandardNormal.sample(&mut r);
+            let e: f64 = StandardNormal.sample(&mut r);
+            t.push(ti);
+            y.push(theta(x0) * ti + noise * e);
+        }
+        (x, y, t)
+    }
+
     /// The leaf sizes of a tuning grid grown together equal separate fits bit for bit; the
     /// variance-free out-of-bag prediction has the same θ and Jacobian; a one-feature tree
     /// finds the same interval from a row's bin as from its raw value.
     #[test]
     fn shared_sampling_and_bin_lookups_change_nothing() {
-        let mut r = rng(4, 9, 1);
         let n = 600;
-        let mut x = Mat::zeros(n, 1);
-        let (mut y, mut t) = (Vec::new(), Vec::new());
-        for i in 0..n {
-            // a coarse grid: ties and empty bins
-            let x0 = (r.random::<f64>() * 40.0).floor() / 4.0;
-            x.set(i, 0, x0);
-            let ti: f64 = StandardNormal.sample(&mut r);
-            let e: f64 = StandardNormal.sample(&mut r);
-            t.push(ti);
-            y.push((1.0 + (x0 > 5.0) as u8 as f64) * ti + 0.5 * e);
-        }
+        let (x, y, t) = grid_data(n, 4, 1, 40.0, 4.0, 0.5, |x0| 1.0 + (x0 > 5.0) as u8 as f64);
         let cfg = ForestConfig {
             n_trees: 20,
             ..ForestConfig::default()
@@ -1320,18 +1335,8 @@ mod tests {
     /// (training rows are never NaN: the fit rejects them).
     #[test]
     fn out_of_bag_by_bin_equals_row_by_row() {
-        let mut r = rng(6, 9, 3);
         let n = 500;
-        let mut x = Mat::zeros(n, 1);
-        let (mut y, mut t) = (Vec::new(), Vec::new());
-        for i in 0..n {
-            let x0 = (r.random::<f64>() * 60.0).floor() / 6.0;
-            x.set(i, 0, x0);
-            let ti: f64 = StandardNormal.sample(&mut r);
-            let e: f64 = StandardNormal.sample(&mut r);
-            t.push(ti);
-            y.push((0.5 + x0.min(5.0) / 5.0) * ti + 0.7 * e);
-        }
+        let (x, y, t) = grid_data(n, 6, 3, 60.0, 6.0, 0.7, |x0| 0.5 + x0.min(5.0) / 5.0);
         for (trees, g) in [(200, 2), (40, 4), (2, 2), (30, 1)] {
             let cfg = ForestConfig {
                 n_trees: trees,

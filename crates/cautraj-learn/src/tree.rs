@@ -735,15 +735,7 @@ fn grow_shared<R: SplitRule + ?Sized>(bs: &mut [Builder<'_, R>]) {
         let b = &mut bs[lead];
         let cands = b.allowed.clone();
         sum_stats(&b.labels[w.lo * k..w.hi * k], &mut parent_sums);
-        let mut hist = None;
-        let mut sorted = w.sorted;
-        if n >= SMALL_NODE {
-            let buf = b.take_buf();
-            hist = Some(b.build_hist(w.lo, w.hi, &cands, buf));
-        }
-        if hist.is_none() && sorted.is_none() {
-            sorted = Some(b.sort_keys(w.lo, w.hi));
-        }
+        let (hist, sorted) = b.scan_input(w.lo, w.hi, &cands, None, w.sorted);
         let pt = b.rule.parent_term(NodeStats {
             count: n,
             sums: &parent_sums,
@@ -1001,15 +993,7 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
             };
             sum_stats(&self.labels[w.lo * k..w.hi * k], &mut parent_sums);
             let min_child = min_child(self.params, n);
-            let mut hist = w.hist;
-            let mut sorted = w.sorted;
-            if hist.is_none() && n >= SMALL_NODE {
-                let buf = self.take_buf();
-                hist = Some(self.build_hist(w.lo, w.hi, &cands, buf));
-            }
-            if hist.is_none() && sorted.is_none() {
-                sorted = Some(self.sort_keys(w.lo, w.hi));
-            }
+            let (mut hist, sorted) = self.scan_input(w.lo, w.hi, &cands, w.hist, w.sorted);
             let pt = self.rule.parent_term(NodeStats {
                 count: n,
                 sums: &parent_sums,
@@ -1099,6 +1083,27 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
     }
 
     /// A zeroed histogram buffer, reused from finished nodes when possible.
+    /// What a node's split search scans: its histogram over `cands` (kept from the parent's
+    /// subtraction when given; built for nodes of at least `SMALL_NODE` rows), else its
+    /// sorted keys (kept when given).
+    fn scan_input(
+        &mut self,
+        lo: usize,
+        hi: usize,
+        cands: &[usize],
+        mut hist: Option<Vec<f64>>,
+        mut sorted: Option<Vec<u64>>,
+    ) -> (Option<Vec<f64>>, Option<Vec<u64>>) {
+        if hist.is_none() && hi - lo >= SMALL_NODE {
+            let buf = self.take_buf();
+            hist = Some(self.build_hist(lo, hi, cands, buf));
+        }
+        if hist.is_none() && sorted.is_none() {
+            sorted = Some(self.sort_keys(lo, hi));
+        }
+        (hist, sorted)
+    }
+
     fn take_buf(&mut self) -> Vec<f64> {
         let width = self.total_bins * self.stride;
         match self.pool.pop().filter(|v| v.len() == width) {
