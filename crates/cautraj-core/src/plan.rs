@@ -69,4 +69,15 @@ pub struct Plan {
 /// Baseline and causal-prior planners.
 pub trait Planner {
     fn plan(&self, scenario: &Scenario) -> Result<Plan, PlanError>;
+
+    /// The first `steps` steps of [`Planner::plan`] (`steps + 1` states; the whole plan
+    /// when `steps >= scenario.steps`). A closed loop that re-plans every step uses only
+    /// the next few states of each plan. The default plans the whole scenario and truncates;
+    /// a planner whose step `k` does not depend on the steps after it (a receding-horizon
+    /// MPC) overrides this to stop early, with the same result.
+    fn plan_prefix(&self, scenario: &Scenario, steps: usize) -> Result<Plan, PlanError> {
+        let mut plan = self.plan(scenario)?;
+        plan.steps.truncate(steps + 1);
+        Ok(plan)
+    }
 }

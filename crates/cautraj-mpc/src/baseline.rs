@@ -10,8 +10,13 @@
 //! `v_c = v (cos φ, sin φ) + ½ v tan δ (−sin φ, cos φ)`, so its velocity points `β = atan(½
 //! tan δ)` off the heading.
 //!
-//! The start is the LCV's observed motion: heading from the centre's velocity direction
-//! (less `β`), speed, the tangential acceleration, and — by default — the steering angle
+//! The start is the LCV's observed motion: heading and speed from the centre's velocity
+//! half a step ahead, `(v_s + ½Δt a_s, v_d + ½Δt a_d)` (less `β` for the heading; under
+//! forward Euler a step's speed and heading act over the interval that follows the sample,
+//! and the velocity at a sample is the mean of the two intervals it joins: taking it as the
+//! next interval's rewound the heading and speed by half a step at every re-plan, which in
+//! the closed loop added up to 0.45 m mean position deviation where the open-loop plan had
+//! 0.13 m), the tangential acceleration, and — by default — the steering angle
 //! that gives the observed yaw rate `ψ̇ = (v_s a_d − v_d a_s) / (v_s² + v_d²)`:
 //! `δ_0 = atan(L ψ̇ / v)`. Starting from `δ_0 = 0` instead (the earlier behaviour) makes the
 //! first step of a lane change already under way a steering jump.
@@ -97,13 +102,17 @@ pub fn initial_state(
     cfg: &MpcConfig,
 ) -> (State, Input) {
     let lim = &cfg.limits;
-    let v = ego.vs.hypot(ego.vd);
-    let psi = ego.heading();
+    let h = 0.5 * cfg.dt;
+    let (ws, wd) = (ego.vs + h * ego.a_s, ego.vd + h * ego.a_d);
+    let v = ws.hypot(wd);
+    let psi = wd.atan2(ws);
     let (accel, delta) = match mode {
         InitialInput::ZeroSteering => (ego.a_s, 0.0),
         InitialInput::FromMotion if v > 0.1 => {
-            let yaw_rate = (ego.vs * ego.a_d - ego.vd * ego.a_s) / (v * v);
-            let tangential = (ego.vs * ego.a_s + ego.vd * ego.a_d) / v;
+            // the observed motion at the sample; the bicycle's speed from the next interval
+            let v2 = ego.vs * ego.vs + ego.vd * ego.vd;
+            let yaw_rate = (ego.vs * ego.a_d - ego.vd * ego.a_s) / v2.max(1e-6);
+            let tangential = (ego.vs * ego.a_s + ego.vd * ego.a_d) / v2.sqrt().max(1e-3);
             (tangential, (l * yaw_rate / v).atan())
         }
         InitialInput::FromMotion => (ego.a_s, 0.0),
@@ -334,6 +343,21 @@ impl BaselineMpc {
         scenario: &Scenario,
         extra: Option<&'a mut ExtraCostFn<'a>>,
     ) -> Result<BaselineOutcome, MpcError> {
+        self.plan_first(scenario, extra, scenario.steps)
+    }
+
+    /// The first `steps` closed-loop steps of [`Self::plan_with_extra`] (all of them when
+    /// `steps >= scenario.steps`). The reference path is still the whole scenario's and the
+    /// MPC step `k` looks only at the references of its horizon, so the plan steps and rows
+    /// are exactly those of the whole plan (one more MPC step runs for the last one's input
+    /// and velocity; the statistics count the steps run); what a closed loop that re-plans
+    /// every step needs.
+    pub fn plan_first<'a>(
+        &self,
+        scenario: &Scenario,
+        extra: Option<&'a mut ExtraCostFn<'a>>,
+        steps: usize,
+    ) -> Result<BaselineOutcome, MpcError> {
         let cfg = self.mpc_config(scenario)?;
         let path = reference_path(scenario, &self.config.reference, &self.field)?;
         let knots: Vec<[f64; 5]> = path
@@ -350,7 +374,15 @@ impl BaselineMpc {
             euler_consistent: self.config.euler_consistent,
             extra,
         };
-        let (plan, rows, stats) = self.plan_with_reference(scenario, &cfg, &mut provider)?;
+        // one step more than asked for: a plan's last step has no next one, so its input and
+        // its box-centre velocity (a one-sided difference) are not the whole plan's
+        let run = steps.saturating_add(1).min(scenario.steps);
+        let (mut plan, mut rows, stats) =
+            self.plan_with_reference(scenario, &cfg, &mut provider, run)?;
+        if steps < scenario.steps {
+            plan.steps.truncate(steps + 1);
+            rows.truncate(steps + 1);
+        }
         Ok(BaselineOutcome {
             plan,
             rows,
@@ -360,25 +392,27 @@ impl BaselineMpc {
         })
     }
 
-    /// Closed loop over `scenario` with any reference provider (rear-axle references).
+    /// Closed loop over the first `steps` steps of `scenario` with any reference provider
+    /// (rear-axle references).
     pub fn plan_with_reference(
         &self,
         scenario: &Scenario,
         cfg: &MpcConfig,
         reference: &mut dyn ReferenceProvider,
+        steps: usize,
     ) -> Result<(Plan, Vec<PlanRow>, Stats), MpcError> {
         let ego = &scenario.ego;
         let vals = [ego.t, ego.s, ego.d, ego.vs, ego.vd, ego.a_s];
         if !vals.iter().all(|x| x.is_finite()) {
             return Err(MpcError::Input("ego state is not finite".into()));
         }
-        if scenario.steps == 0 {
+        if scenario.steps == 0 || steps == 0 {
             return Err(MpcError::Input("scenario has 0 steps".into()));
         }
         let half = 0.5 * cfg.wheelbase;
         let (x0, u0) = initial_state(ego, cfg.wheelbase, self.config.initial_input, cfg);
         let mut mpc = Mpc::new(cfg)?;
-        let (rows, stats) = closed_loop(&mut mpc, x0, u0, scenario.steps, reference)?;
+        let (rows, stats) = closed_loop(&mut mpc, x0, u0, steps, reference)?;
         let centres: Vec<(f64, f64)> = rows
             .iter()
             .map(|r| (r.x + half * r.yaw.cos(), r.y + half * r.yaw.sin()))
@@ -420,6 +454,10 @@ impl Planner for BaselineMpc {
     fn plan(&self, scenario: &Scenario) -> Result<Plan, PlanError> {
         Ok(self.plan_detailed(scenario)?.plan)
     }
+
+    fn plan_prefix(&self, scenario: &Scenario, steps: usize) -> Result<Plan, PlanError> {
+        Ok(self.plan_first(scenario, None, steps)?.plan)
+    }
 }
 
 #[cfg(test)]
@@ -458,6 +496,11 @@ mod tests {
         assert!(out.reference.len() > 2);
         // Planner trait gives the same plan
         assert_eq!(planner.plan(&scenario()).unwrap(), out.plan);
+        // and its prefix is exactly the plan's first steps
+        for n in [1, 2, 7, 30, 40] {
+            let pre = planner.plan_prefix(&scenario(), n).unwrap();
+            assert_eq!(pre.steps[..], out.plan.steps[..=n.min(30)], "{n}");
+        }
     }
 
     #[test]
@@ -491,16 +534,29 @@ mod tests {
         ego.a_d = 1.0;
         let cfg = MpcConfig::default();
         let (x0, u0) = initial_state(&ego, 2.7, InitialInput::FromMotion, &cfg);
-        // ψ̇ = v_s a_d / v² = 0.04 rad/s, δ = atan(L ψ̇ / v)
-        assert!((u0[1] - (2.7f64 * 0.04 / 25.0).atan()).abs() < 1e-12);
+        // heading and speed of the velocity half a step ahead: (25, 0.1 · 1) m/s
+        let mid: f64 = 0.1f64.atan2(25.0);
+        let v = 25.0f64.hypot(0.1);
+        assert!((x0[2] - v).abs() < 1e-12);
+        // ψ̇ = v_s a_d / v_s² = 0.04 rad/s at the sample, δ = atan(L ψ̇ / v)
+        assert!((u0[1] - (2.7f64 * 0.04 / v).atan()).abs() < 1e-12);
         assert!(u0[0].abs() < 1e-12);
         // the rear axle 1.35 m behind the centre, heading turned back by β = atan(½ tan δ)
         let beta = (0.5 * u0[1].tan()).atan();
-        assert!((x0[3] + beta).abs() < 1e-12);
+        assert!((x0[3] - (mid - beta)).abs() < 1e-12);
         assert!((x0[0] - (10.0 - 1.35 * x0[3].cos())).abs() < 1e-12);
-        assert!((x0[2] - 25.0).abs() < 1e-12);
         let (z, uz) = initial_state(&ego, 2.7, InitialInput::ZeroSteering, &cfg);
-        assert_eq!((uz[1], z[3]), (0.0, 0.0));
+        assert_eq!(uz[1], 0.0);
+        assert!((z[3] - mid).abs() < 1e-12);
+        // a rear axle moving exactly as the model does: the first step lands where the
+        // observed constant-acceleration motion is after Δt (no steering, straight ahead)
+        let mut acc = crate::example::constant_speed_state(0.0, 10.0, 1.0, 25.0);
+        acc.a_s = 2.0;
+        let (x, u) = initial_state(&acc, 2.7, InitialInput::FromMotion, &cfg);
+        let dt = cfg.dt;
+        let next = x[0] + x[2] * x[3].cos() * dt;
+        assert!((next - (x[0] + 25.0 * dt + 0.5 * 2.0 * dt * dt)).abs() < 1e-12);
+        assert!((u[0] - 2.0).abs() < 1e-12);
         // a steering beyond the limit is clamped
         ego.a_d = 1e4;
         let (_, u) = initial_state(&ego, 2.7, InitialInput::FromMotion, &cfg);

@@ -187,21 +187,35 @@ impl CausalMpc {
     /// Plan with the eq. 41 terms; with all-zero weights this is exactly
     /// [`BaselineMpc::plan_detailed`] (the hook is not installed).
     pub fn plan_detailed(&self, scenario: &Scenario) -> Result<BaselineOutcome, PriorError> {
+        self.plan_first(scenario, scenario.steps)
+    }
+
+    /// The first `steps` steps of [`Self::plan_detailed`], exactly (see
+    /// [`BaselineMpc::plan_first`]).
+    pub fn plan_first(
+        &self,
+        scenario: &Scenario,
+        steps: usize,
+    ) -> Result<BaselineOutcome, PriorError> {
         if self.weights.is_zero() {
-            return Ok(self.baseline.plan_detailed(scenario)?);
+            return Ok(self.baseline.plan_first(scenario, None, steps)?);
         }
         let cfg = self.baseline.mpc_config(scenario)?;
         let half = 0.5 * cfg.wheelbase;
         let mut hook = |_k: usize, t: f64, s: &State, h: usize, dt: f64| {
             self.stage_costs(scenario, half, t, s, h, dt)
         };
-        Ok(self.baseline.plan_with_extra(scenario, Some(&mut hook))?)
+        Ok(self.baseline.plan_first(scenario, Some(&mut hook), steps)?)
     }
 }
 
 impl Planner for CausalMpc {
     fn plan(&self, scenario: &Scenario) -> Result<Plan, PlanError> {
-        self.plan_detailed(scenario)
+        self.plan_prefix(scenario, scenario.steps)
+    }
+
+    fn plan_prefix(&self, scenario: &Scenario, steps: usize) -> Result<Plan, PlanError> {
+        self.plan_first(scenario, steps)
             .map(|o| o.plan)
             .map_err(|e| PlanError::Failed(e.to_string()))
     }
@@ -256,6 +270,9 @@ mod tests {
         };
         let c = CausalMpc::new(CausalConfig::default(), w).unwrap();
         let p = c.plan(&s).unwrap();
+        // the extra terms act per step: a prefix is exactly the plan's first steps
+        let pre = c.plan_prefix(&s, 6).unwrap();
+        assert_eq!(pre.steps[..], p.steps[..7]);
         let vb = base.steps.iter().map(|x| x.v).sum::<f64>();
         let vc = p.steps.iter().map(|x| x.v).sum::<f64>();
         assert!(vc < vb - 5.0, "causal {vc} vs baseline {vb}");

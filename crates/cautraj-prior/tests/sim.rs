@@ -75,12 +75,14 @@ fn prior_cfg() -> PriorConfig {
 /// The causal prior's claim, on held-out cases (the gains chosen on the validation split
 /// with the default grid), measured: against the earlier zig-zag baseline (mean position
 /// deviation 0.556 m on these cases) the search took α0 = β0 = 0.01 and the deviation
-/// dropped to 0.535 m. Against the human-like baseline (0.11 m) no gain of the grid beats the
-/// baseline by the required two paired standard errors, so the search keeps α0 = β0 = 0 and
-/// the causal planner is the baseline: on these drivers, who follow their leaders only,
-/// there is nothing left for the prior to improve.
+/// dropped to 0.535 m. Against the human-like baseline (0.1116 m on the validation split)
+/// the grid minimum, β0 = 0.01, beats the baseline by 0.5 mm at z = −2.8, so the search
+/// takes it; on the held-out cases the causal planner then differs from the baseline by
+/// 0.3 mm (0.1095 against 0.1098 m). On these drivers, who follow their leaders only, there
+/// is next to nothing left for the prior to improve: the test checks the search's rule and
+/// that the held-out difference stays below 2 mm either way.
 #[test]
-fn against_the_human_like_baseline_the_gain_search_keeps_it() {
+fn against_the_human_like_baseline_the_prior_changes_next_to_nothing() {
     let d = data();
     eprintln!("{} simulated lane changes", d.cases.len());
     assert!(
@@ -119,11 +121,17 @@ fn against_the_human_like_baseline_the_gain_search_keeps_it() {
     let (_, _, min_dev) = search.grid_minimum.expect("grid minimum");
     let base = search.baseline_deviation.expect("baseline on the grid");
     assert!(min_dev <= base && base < 0.2, "{search:?}");
-    assert!(search.improvement_z.is_some_and(|z| z > -2.0), "{search:?}");
-    assert_eq!((search.alpha0, search.beta0), (0.0, 0.0));
-    // so on held-out cases the causal planner is the baseline, case by case
-    assert_eq!(m.mean_diff, Some(0.0), "{m:?}");
-    assert!(ev.cases.iter().all(|c| c.causal == c.baseline));
+    // non-zero gains only when they beat the baseline by two paired standard errors
+    let z = search.improvement_z.expect("paired z of the grid minimum");
+    if (search.alpha0, search.beta0) == (0.0, 0.0) {
+        assert!(z > -2.0, "{search:?}");
+        assert!(ev.cases.iter().all(|c| c.causal == c.baseline));
+    } else {
+        assert!(z <= -2.0, "{search:?}");
+    }
+    // and on held-out cases the prior moves the mean position deviation by under 2 mm
+    let diff = m.mean_diff.expect("paired difference");
+    assert!(diff.abs() < 0.002, "{m:?}");
 }
 
 #[test]

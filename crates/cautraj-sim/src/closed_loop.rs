@@ -40,7 +40,9 @@
 //! destination slides ahead along its lateral position (lane keeping,
 //! [`ClosedLoopConfig::destination_lead_s`] of travel ahead) and `steps` runs to the end of
 //! the run. The same slide keeps the destination ahead should the LCV reach it early. A
-//! configured look-ahead caps `steps`. The LCV then advances to the plan's second step
+//! configured look-ahead caps `steps`. The planner is asked for the first
+//! [`ClosedLoopConfig::plan_steps`] steps of that plan only ([`Planner::plan_prefix`]: the
+//! MPCs stop their receding horizon early, with the same steps). The LCV then advances to the plan's second step
 //! (`t_k + 0.2 s`): the planner's own rollout, no separate vehicle model; position and
 //! velocity are the step's box centre (`x`, `y`, `vs`, `vd`), the acceleration the plan's
 //! velocity change to its third step. If a re-plan
@@ -146,6 +148,10 @@ pub struct ClosedLoopConfig {
     /// receding-horizon planner a short look-ahead saves time; a planner that plans to
     /// arrive within `steps` must not be capped.
     pub lookahead_s: Option<f64>,
+    /// Steps of each re-plan asked for ([`Planner::plan_prefix`]): the LCV applies the
+    /// first and keeps the others as the fallback should later re-plans fail (at least 2;
+    /// the problem posed is unchanged, a receding-horizon planner just stops early).
+    pub plan_steps: usize,
     /// Integration sub-steps per 0.2 s step (5: the simulator's 25 Hz).
     pub substeps: usize,
     /// With a recording: vehicles of the LCV's carriageway whose centre comes within this
@@ -194,6 +200,7 @@ impl Default for ClosedLoopConfig {
         };
         Self {
             lookahead_s: None,
+            plan_steps: 2,
             substeps: 5,
             neighbourhood_m: 200.0,
             car: driver(&sim.car),
@@ -221,6 +228,9 @@ impl ClosedLoopConfig {
             && !(l.is_finite() && l >= SAMPLE_DT)
         {
             return bad("lookahead_s must be at least 0.2 s");
+        }
+        if self.plan_steps < 2 {
+            return bad("plan_steps must be at least 2");
         }
         if self.substeps == 0 || self.substeps > 100 {
             return bad("substeps must be in 1..=100");
@@ -1085,7 +1095,7 @@ impl<'a> Run<'a> {
             Some(p) => {
                 self.replans += 1;
                 let fresh = p
-                    .plan(&self.scenario(k))
+                    .plan_prefix(&self.scenario(k), self.cfg.plan_steps)
                     .ok()
                     .filter(|pl| pl.steps.len() >= 2 && step_ok(&pl.steps[1]));
                 let (plan, used) = match fresh {
