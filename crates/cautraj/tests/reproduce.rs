@@ -19,6 +19,7 @@ fn quick_reproduction_writes_a_complete_report() {
             "60",
             "--seed",
             "3",
+            "--closed-loop",
             "--quiet",
             "--out",
         ])
@@ -39,10 +40,51 @@ fn quick_reproduction_writes_a_complete_report() {
         "## Prior weights: regressors from stage-1 conditions to the CATE",
         "## Planners against the human trajectory",
         "## Baseline versus causal-prior MPC against the human trajectory (paper Figs. 12–15)",
+        "## Closed loop: planned lane changes in reacting traffic",
         "## Run",
     ] {
         assert!(md.contains(section), "missing {section}");
     }
+    // the closed loop ran the replay and the three planners on the held-out cases: the
+    // replay is the human exactly, nobody hands over to it, and the MPCs collide with no one
+    let cl: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(out.path().join("closed_loop/closed_loop.json")).unwrap(),
+    )
+    .unwrap();
+    let n = cl["n_cases"].as_u64().unwrap();
+    assert!(n > 0);
+    let runs = cl["runs"].as_array().unwrap();
+    let names: Vec<&str> = runs
+        .iter()
+        .map(|r| r["planner"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        ["human", "baseline", "causal", "quintic"],
+        "{:?}",
+        cl["skipped"]
+    );
+    for r in runs {
+        let s = &r["summary"];
+        assert_eq!(s["cases"].as_u64(), Some(n), "{}", r["planner"]);
+        assert_eq!(s["failed"].as_u64(), Some(0), "{}", r["planner"]);
+    }
+    assert_eq!(runs[0]["summary"]["handovers"].as_u64(), Some(0));
+    assert_eq!(
+        runs[0]["deviations"]["pos_dev_mean_mean"].as_f64(),
+        Some(0.0)
+    );
+    for r in &runs[1..3] {
+        assert_eq!(
+            r["summary"]["collisions"].as_u64(),
+            Some(0),
+            "{}",
+            r["planner"]
+        );
+        let dev = r["deviations"]["pos_dev_mean_mean"].as_f64().unwrap();
+        assert!(dev > 0.0 && dev < 0.3, "{}: {dev}", r["planner"]);
+    }
+    assert!(out.path().join("closed_loop/time_space.svg").exists());
     // simulated data: the measured responses of the adjusted stage-2 variables, one row
     // per treatment
     let resp = md
