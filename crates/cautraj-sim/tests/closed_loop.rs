@@ -649,6 +649,10 @@ fn the_lookahead_bounds_the_replan_steps_and_the_goal_is_the_human_one() {
             ..ClosedLoopConfig::default()
         },
         ClosedLoopConfig {
+            plan_steps: 1,
+            ..ClosedLoopConfig::default()
+        },
+        ClosedLoopConfig {
             max_decel: f64::NAN,
             ..ClosedLoopConfig::default()
         },
