@@ -74,7 +74,8 @@ pub trait Planner {
     /// when `steps >= scenario.steps`). A closed loop that re-plans every step uses only
     /// the next few states of each plan. The default plans the whole scenario and truncates;
     /// a planner whose step `k` does not depend on the steps after it (a receding-horizon
-    /// MPC) overrides this to stop early, with the same result.
+    /// MPC) overrides this to stop early, with the same steps (its `fallbacks` then count
+    /// the steps it ran; the default's count the whole plan's).
     fn plan_prefix(&self, scenario: &Scenario, steps: usize) -> Result<Plan, PlanError> {
         let mut plan = self.plan(scenario)?;
         plan.steps.truncate(steps + 1);

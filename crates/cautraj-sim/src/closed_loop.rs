@@ -42,8 +42,8 @@
 //! the run. The same slide keeps the destination ahead should the LCV reach it early. A
 //! configured look-ahead caps `steps`. The planner is asked for the first
 //! [`ClosedLoopConfig::plan_steps`] steps of that plan only ([`Planner::plan_prefix`]: the
-//! MPCs stop their receding horizon early, with the same steps). The LCV then advances to the plan's second step
-//! (`t_k + 0.2 s`): the planner's own rollout, no separate vehicle model; position and
+//! MPCs stop their receding horizon early, with the same steps). The LCV then advances to
+//! the plan's second step (`t_k + 0.2 s`): the planner's own rollout, no separate vehicle model; position and
 //! velocity are the step's box centre (`x`, `y`, `vs`, `vd`), the acceleration the plan's
 //! velocity change to its third step. If a re-plan
 //! fails, the previous plan's next step is used (counted); with no plan left the case
