@@ -3,7 +3,9 @@
 //! the target lane, and their splines match the searched points.
 
 use cautraj_core::{LaneChange, Scenario, SvTrajectory};
-use cautraj_mpc::reference::{boxes_may_overlap, state_at};
+use cautraj_mpc::reference::{
+    bounding_half_extents, bounding_half_extents_along, boxes_may_overlap, state_at,
+};
 use cautraj_mpc::{
     MpcError, ReferenceConfig, ReferenceKind, ReferencePath, WindowEnd, case_window, reference_path,
 };
@@ -186,4 +188,28 @@ fn bad_scenarios_are_typed_errors() {
     let mut bad = config(ReferenceKind::Lattice);
     bad.lattice.k_p = -1.0;
     assert!(matches!(path(&sc, &bad), Err(MpcError::Config(_))));
+}
+
+proptest::proptest! {
+    /// The lattice's trigonometry-free bounding box of a box heading along its velocity is
+    /// the one of the heading `atan2(vd, vs)`.
+    #[test]
+    fn bounding_box_along_the_velocity_is_the_one_of_its_heading(
+        vs in -40.0f64..40.0,
+        vd in -5.0f64..5.0,
+        length in 3.0f64..20.0,
+        width in 1.5f64..3.0,
+    ) {
+        let a = bounding_half_extents_along(length, width, vs, vd);
+        let b = bounding_half_extents(length, width, vd.atan2(vs));
+        proptest::prop_assert!((a.0 - b.0).abs() < 1e-12 && (a.1 - b.1).abs() < 1e-12, "{a:?} {b:?}");
+    }
+}
+
+#[test]
+fn a_box_at_rest_heads_along_the_road() {
+    assert_eq!(
+        bounding_half_extents_along(4.5, 1.8, 0.0, 0.0),
+        bounding_half_extents(4.5, 1.8, 0.0)
+    );
 }

@@ -26,7 +26,10 @@ use cautraj_core::{Scenario, SvTrajectory, VehicleState};
 use cautraj_risk::Field;
 use serde::{Deserialize, Serialize};
 
-use super::{RefKnot, ReferencePath, box_energy, boxes_may_overlap, state_at, validate_scenario};
+use super::{
+    RefKnot, ReferencePath, SvBox, bounding_half_extents, box_energy, boxes_may_overlap, state_at,
+    validate_scenario,
+};
 use crate::error::{MpcError, check_param};
 
 /// Parameters of the reference-path search. Every field has a documented default.
@@ -120,7 +123,7 @@ struct Probe<'a> {
     field: &'a dyn Field,
     surrounding: &'a [SvTrajectory],
     /// The surrounding vehicles at `t_next`.
-    svs: &'a [VehicleState],
+    svs: &'a [SvBox],
     ego: &'a VehicleState,
     edges: (f64, f64),
     target: (f64, f64),
@@ -147,10 +150,10 @@ impl Probe<'_> {
         // eqs. 26, 28
         let (e, blocked) = box_energy(
             self.field,
-            self.ego,
             self.svs,
             self.edges,
-            (qx, qy, h),
+            (qx, qy),
+            bounding_half_extents(self.ego.length, self.ego.width, h),
             (
                 cfg.sv_weight,
                 cfg.edge_weight,
@@ -229,7 +232,7 @@ pub fn greedy_path(
 
     let dt = scenario.dt;
     let dphi = cfg.max_heading_rate * dt;
-    let mut svs: Vec<VehicleState> = Vec::with_capacity(scenario.surrounding.len());
+    let mut svs: Vec<SvBox> = Vec::with_capacity(scenario.surrounding.len());
 
     let mut t = ego.t;
     let (mut x, mut y) = (ego.s, ego.d);
@@ -255,7 +258,7 @@ pub fn greedy_path(
             scenario
                 .surrounding
                 .iter()
-                .map(|sv| state_at(&sv.states, t_next)),
+                .map(|sv| SvBox::new(state_at(&sv.states, t_next))),
         );
         let dv = (scenario.desired_speed - v).clamp(-cfg.accel * dt, cfg.accel * dt);
         let speeds = [

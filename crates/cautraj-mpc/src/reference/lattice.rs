@@ -33,11 +33,14 @@
 //! S-curve: lateral speed rising from the LCV's own, peaking mid-way, back to zero at the
 //! destination.
 
-use cautraj_core::{Scenario, VehicleState};
+use cautraj_core::Scenario;
 use cautraj_risk::Field;
 use serde::{Deserialize, Serialize};
 
-use super::{RefKnot, ReferencePath, box_energy, state_at, validate_scenario};
+use super::{
+    RefKnot, ReferencePath, SvBox, bounding_half_extents_along, box_energy, state_at,
+    validate_scenario,
+};
 use crate::error::{MpcError, check_param};
 use crate::poly::Profile;
 
@@ -193,15 +196,16 @@ pub fn lattice_path(
     let lon_start = [ego.s, ego.vs, ego.a_s];
     let lat_start = [ego.d, ego.vd, ego.a_d];
 
-    // the surrounding vehicles at every sample time, once for all candidates
+    // the surrounding vehicles at every sample time, with their bounding boxes, once for
+    // all candidates
     let n_check = n + (cfg.anticipation / dt).ceil() as usize;
-    let sv_at: Vec<Vec<VehicleState>> = (1..=n_check)
+    let sv_at: Vec<Vec<SvBox>> = (1..=n_check)
         .map(|k| {
             let t = ego.t + k as f64 * dt;
             scenario
                 .surrounding
                 .iter()
-                .map(|sv| state_at(&sv.states, t))
+                .map(|sv| SvBox::new(state_at(&sv.states, t)))
                 .collect()
         })
         .collect();
@@ -251,10 +255,10 @@ pub fn lattice_path(
                 }
                 let (e, hit) = box_energy(
                     field,
-                    &ego,
                     svs,
                     scenario.road_edges,
-                    (s, d, vd.atan2(vs)),
+                    (s, d),
+                    bounding_half_extents_along(ego.length, ego.width, vs, vd),
                     (
                         cfg.sv_weight,
                         cfg.edge_weight,
@@ -313,7 +317,7 @@ pub fn lattice_path(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use cautraj_core::SvTrajectory;
+    use cautraj_core::{SvTrajectory, VehicleState};
     use cautraj_risk::GaussianField;
 
     fn car(t: f64, s: f64, d: f64, vs: f64) -> VehicleState {

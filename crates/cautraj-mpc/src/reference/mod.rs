@@ -93,30 +93,45 @@ pub fn validate_scenario(scenario: &Scenario) -> Result<(), MpcError> {
     Ok(())
 }
 
-/// The repulsive part of `E_sum` at one pose `(x, y, heading)` of the LCV's box: eq. 26 over
-/// the surrounding vehicles `svs` (weight `A` each) plus the road-edge repulsion
-/// `w_e (exp(−g_lo/λ) + exp(−g_hi/λ))` of the gaps between the box and the edges; and
-/// whether the box (inflated by `clearance`) meets a vehicle's box or leaves the road.
+/// A surrounding vehicle at one sample time with the half-extents of its turned box's
+/// axis-aligned bounding box, computed once for all the candidate poses checked against it.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct SvBox {
+    pub state: VehicleState,
+    pub half: (f64, f64),
+}
+
+impl SvBox {
+    pub(crate) fn new(state: VehicleState) -> Self {
+        Self {
+            half: bounding_half_extents(state.length, state.width, state.heading()),
+            state,
+        }
+    }
+}
+
+/// The repulsive part of `E_sum` at one pose `(x, y)` of the LCV's box, whose bounding
+/// half-extents are `ego_half`: eq. 26 over the surrounding vehicles `svs` (weight `A`
+/// each) plus the road-edge repulsion `w_e (exp(−g_lo/λ) + exp(−g_hi/λ))` of the gaps
+/// between the box and the edges; and whether the box (inflated by `clearance`) meets a
+/// vehicle's box or leaves the road (the test of [`boxes_may_overlap`]).
 /// `weights` = `(A, w_e, λ, clearance)`.
 pub(crate) fn box_energy(
     field: &dyn Field,
-    ego: &VehicleState,
-    svs: &[VehicleState],
+    svs: &[SvBox],
     edges: (f64, f64),
-    (qx, qy, h): (f64, f64, f64),
+    (qx, qy): (f64, f64),
+    (ex, ey): (f64, f64),
     (sv_weight, edge_weight, edge_decay, clearance): (f64, f64, f64, f64),
 ) -> (f64, bool) {
     let mut e = 0.0;
     let mut blocked = false;
     for sv in svs {
-        e += sv_weight * field.potential(sv, qx, qy);
-        blocked |= boxes_may_overlap(
-            (qx, qy, ego.length, ego.width, h),
-            (sv.s, sv.d, sv.length, sv.width, sv.heading()),
-            clearance,
-        );
+        let o = &sv.state;
+        e += sv_weight * field.potential(o, qx, qy);
+        let (c, d) = sv.half;
+        blocked |= (qx - o.s).abs() < ex + c + clearance && (qy - o.d).abs() < ey + d + clearance;
     }
-    let (_, ey) = bounding_half_extents(ego.length, ego.width, h);
     let gap_lo = qy - ey - edges.0;
     let gap_hi = edges.1 - qy - ey;
     blocked |= gap_lo < 0.0 || gap_hi < 0.0;
@@ -364,6 +379,22 @@ pub fn state_at(states: &[VehicleState], t: f64) -> VehicleState {
 pub fn bounding_half_extents(length: f64, width: f64, heading: f64) -> (f64, f64) {
     let (sn, cs) = heading.sin_cos();
     let (sn, cs) = (sn.abs(), cs.abs());
+    (
+        0.5 * length * cs + 0.5 * width * sn,
+        0.5 * length * sn + 0.5 * width * cs,
+    )
+}
+
+/// [`bounding_half_extents`] of a box heading along the velocity `(vs, vd)`, without
+/// trigonometry: `|cos φ| = |vs| / v`, `|sin φ| = |vd| / v` (heading 0 at rest, as
+/// `atan2(0, 0)` gives).
+pub fn bounding_half_extents_along(length: f64, width: f64, vs: f64, vd: f64) -> (f64, f64) {
+    let v = vs.hypot(vd);
+    let (sn, cs) = if v > 0.0 {
+        (vd.abs() / v, vs.abs() / v)
+    } else {
+        (0.0, 1.0)
+    };
     (
         0.5 * length * cs + 0.5 * width * sn,
         0.5 * length * sn + 0.5 * width * cs,
