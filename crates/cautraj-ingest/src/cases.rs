@@ -65,15 +65,17 @@ pub fn cases_frame(cases: &[LaneChange]) -> Result<DataFrame, PolarsError> {
 }
 
 fn read_parquet(path: &Path) -> Result<DataFrame, IngestError> {
-    let Some(p) = path.to_str() else {
-        return Err(IngestError::file(path, "path is not valid UTF-8"));
-    };
     if !path.exists() {
         return Err(IngestError::file(path, "file not found"));
     }
-    LazyFrame::scan_parquet(PlRefPath::new(p), ScanArgsParquet::default())
-        .and_then(|lf| lf.collect())
+    read_parquet_frame(path)
         .map_err(|e| IngestError::file(path, format!("cannot read Parquet: {e}")))
+}
+
+/// Every column of the Parquet file at `path`, with polars' eager reader.
+pub(crate) fn read_parquet_frame(path: &Path) -> PolarsResult<DataFrame> {
+    let file = std::fs::File::open(path)?;
+    ParquetReader::new(file).finish()
 }
 
 /// Typed column access that names the file and column on every defect.

@@ -1,16 +1,19 @@
 //! Polars CSV scanning with explicit schemas, and precise diagnostics when a file is bad.
 //!
-//! The fast path is a lazy polars scan that materialises only the needed columns. When
-//! polars rejects a file, a slow row-by-row pass with the `csv` crate finds the first bad
-//! cell so the error can name its row and column (polars' own messages often cannot).
+//! Files are read with polars' eager, public CSV reader ([`CsvReader`]): an explicit schema
+//! (every column typed, the unneeded ones as text), a projection onto the needed columns,
+//! nothing inferred. A file without quote characters is memory-mapped and its body split at
+//! line ends into chunks that are parsed in parallel on the rayon pool the caller runs on,
+//! each chunk by its own reader from memory; a file with a `"` anywhere is read whole by one
+//! reader that knows about quoted fields and newlines. When polars rejects a file, a slow
+//! row-by-row pass with the `csv` crate finds the first bad cell so the error can name its
+//! row and column (polars' own messages often cannot).
 
 use std::fs::File;
-use std::io::{BufRead, BufReader};
+use std::io::{BufRead, BufReader, Cursor};
 use std::path::Path;
 use std::sync::Arc;
 
-use polars::polars_utils::mmap::MMapSemaphore;
-use polars::prelude::_csv_read_internal::{read_chunk, validate_utf8};
 use polars::prelude::*;
 use rayon::prelude::*;
 
@@ -105,28 +108,13 @@ pub(crate) fn scan(path: &Path, cols: &[ColSpec]) -> Result<DataFrame, IngestErr
             Field::new(h.as_str().into(), dtype)
         })
         .collect();
-    // memory-mapped like polars' own scan does (no copy of the file, no fresh pages)
-    let file = File::open(path).map_err(|source| IngestError::Io {
-        file: path.to_path_buf(),
-        source,
-    })?;
-    let map = MMapSemaphore::new_from_file(&file)
-        .map_err(|e| IngestError::file(path, format!("cannot map: {e}")))?;
-    let bytes: &[u8] = map.as_ref();
     let mut projection: Vec<usize> = cols
         .iter()
         .filter_map(|c| header.iter().position(|h| h == c.name))
         .collect();
     projection.sort_unstable();
-    let parsed = match parse_direct(bytes, &schema, &projection) {
-        Some(parsed) => parsed.and_then(|df| df.select(cols.iter().map(|c| c.name))),
-        None => {
-            drop(map);
-            scan_lazy(path, schema)?
-                .select(cols.iter().map(|c| col(c.name)).collect::<Vec<_>>())
-                .collect()
-        }
-    };
+    let parsed = read_file(path, Arc::new(schema), Arc::new(projection))?
+        .and_then(|df| df.select(cols.iter().map(|c| c.name)));
     let df = match parsed {
         Ok(df) => df,
         Err(e) => {
@@ -167,82 +155,97 @@ pub(crate) fn scan(path: &Path, cols: &[ColSpec]) -> Result<DataFrame, IngestErr
     Ok(df)
 }
 
-/// polars' lazy CSV scan of `path` with `schema` (files with quote characters).
-fn scan_lazy(path: &Path, schema: Schema) -> Result<LazyFrame, IngestError> {
-    let Some(path_str) = path.to_str() else {
-        return Err(IngestError::file(path, "path is not valid UTF-8"));
-    };
-    LazyCsvReader::new(PlRefPath::new(path_str))
-        .with_has_header(true)
-        .with_schema(Some(Arc::new(schema)))
-        .finish()
-        .map_err(|e| IngestError::file(path, e.to_string()))
+/// Reads the CSV file at `path` (a header line, then the body) with `schema`, keeping the
+/// columns of `projection` (sorted indices into `schema`). The outer error is an I/O
+/// failure; the inner one polars' verdict on the text.
+///
+/// The file is memory-mapped (no copy, no fresh pages). Without any `"` in it, a chunk
+/// boundary is simply the next `\n`, so the body is split into chunks that are parsed in
+/// parallel on the caller's rayon pool; polars' reader would otherwise find its chunk
+/// boundaries in one serial, scalar pass over the whole file before parsing (about a third
+/// of the CPU time of a highD read), and would run on polars' own thread pool rather than
+/// the caller's. A file with a `"` is read whole, quote-aware, by one reader.
+fn read_file(
+    path: &Path,
+    schema: SchemaRef,
+    projection: Arc<Vec<usize>>,
+) -> Result<PolarsResult<DataFrame>, IngestError> {
+    let file = File::open(path).map_err(|source| IngestError::Io {
+        file: path.to_path_buf(),
+        source,
+    })?;
+    // SAFETY: the map is read-only and dropped before this function returns; like polars'
+    // own file reader, it relies on nobody truncating the file while it is being read.
+    let map = unsafe { memmap2::Mmap::map(&file) }
+        .map_err(|e| IngestError::file(path, format!("cannot map: {e}")))?;
+    let bytes: &[u8] = &map;
+    let body_at = bytes
+        .iter()
+        .position(|&b| b == b'\n')
+        .map_or(bytes.len(), |p| p + 1);
+    let (head, body) = bytes.split_at(body_at);
+    Ok(if head.contains(&b'"') || body.contains(&b'"') {
+        read_csv(bytes, true, Some(b'"'), None, &schema, &projection)
+    } else {
+        read_body_chunks(body, &schema, &projection)
+    })
 }
 
-/// Parses the body of an in-memory CSV file with polars' chunk parser, the body split at
-/// line ends into chunks that are parsed in parallel on the rayon pool the caller runs on.
-///
-/// This is what polars' lazy CSV source does, minus its serial line-counting pass (a
-/// scalar loop on stable Rust, about a third of the CPU time of a highD read): without
-/// quote characters a chunk boundary is simply the next `\n`, and each chunk counts its
-/// own lines (a vectorised loop) for the same row-count check polars makes. Files with a
-/// `"` anywhere return `None` and take the lazy scan, which knows about quoted newlines.
-fn parse_direct(
+/// One public polars CSV reader over `bytes` in memory: explicit schema and projection,
+/// no inference, no error on an empty body (the caller reports "no data rows" itself).
+fn read_csv(
     bytes: &[u8],
-    schema: &Schema,
-    projection: &[usize],
-) -> Option<PolarsResult<DataFrame>> {
-    let body = match bytes.iter().position(|&b| b == b'\n') {
-        Some(p) => &bytes[p + 1..],
-        None => &[],
-    };
-    if bytes[..bytes.len() - body.len()].contains(&b'"') {
-        return None;
-    }
-    let bounds = chunk_bounds(body);
-    let parse_options = CsvParseOptions::default();
-    let check_utf8 = schema.iter_fields().any(|f| f.dtype().is_string());
-    let last = bounds.len().saturating_sub(2);
-    let parts: Vec<Option<PolarsResult<DataFrame>>> = bounds
-        .par_windows(2)
-        .enumerate()
-        .map(|(k, w)| {
-            let chunk = &body[w[0]..w[1]];
-            let (newlines, quotes) = count_newlines_and_quotes(chunk);
-            if quotes {
-                return None;
-            }
-            let unterminated = k == last && chunk.last().is_some_and(|&b| b != b'\n');
-            let n_lines = newlines + usize::from(unterminated);
-            Some(parse_chunk(
-                chunk,
-                n_lines,
-                &parse_options,
-                schema,
-                projection,
-                check_utf8,
-            ))
+    has_header: bool,
+    quote_char: Option<u8>,
+    n_threads: Option<usize>,
+    schema: &SchemaRef,
+    projection: &Arc<Vec<usize>>,
+) -> PolarsResult<DataFrame> {
+    CsvReadOptions::default()
+        .with_has_header(has_header)
+        .with_schema(Some(schema.clone()))
+        .with_projection(Some(projection.clone()))
+        .with_raise_if_empty(false)
+        .with_n_threads(n_threads)
+        .map_parse_options(|o| {
+            // polars' parser itself ignores the fields after the last projected one when
+            // only some columns are read; saying so keeps it from also checking the field
+            // count of a headerless chunk's first line, so that every line of a file gets
+            // the same rule wherever the chunk boundaries fall
+            o.with_quote_char(quote_char)
+                .with_truncate_ragged_lines(projection.len() < schema.len())
         })
+        .into_reader_with_file_handle(Cursor::new(bytes))
+        .finish()
+}
+
+/// Parses a quote-free CSV body (no header), split at line ends into chunks that are parsed
+/// in parallel on the rayon pool the caller runs on, each by its own reader; the chunks'
+/// frames are stacked in file order (one chunk per piece, see [`Rows`]).
+fn read_body_chunks(
+    body: &[u8],
+    schema: &SchemaRef,
+    projection: &Arc<Vec<usize>>,
+) -> PolarsResult<DataFrame> {
+    let bounds = chunk_bounds(body);
+    let parts: Vec<PolarsResult<DataFrame>> = bounds
+        .par_windows(2)
+        .map(|w| read_csv(&body[w[0]..w[1]], false, None, Some(1), schema, projection))
         .collect();
     let mut out: Option<DataFrame> = None;
     for part in parts {
-        let df = match part? {
-            Ok(df) => df,
-            Err(e) => return Some(Err(e)),
-        };
+        let df = part?;
         match &mut out {
             None => out = Some(df),
             Some(acc) => {
-                if let Err(e) = acc.vstack_mut_owned(df) {
-                    return Some(Err(e));
-                }
+                acc.vstack_mut_owned(df)?;
             }
         }
     }
-    Some(Ok(match out {
+    Ok(match out {
         Some(df) => df,
         None => DataFrame::empty_with_schema(&projected_schema(schema, projection)),
-    }))
+    })
 }
 
 fn projected_schema(schema: &Schema, projection: &[usize]) -> Schema {
@@ -275,70 +278,16 @@ fn chunk_bounds(body: &[u8]) -> Vec<usize> {
 }
 
 /// Chunk size: a few chunks per thread so that work stealing balances files of different
-/// sizes, at most a few MiB so a chunk's text and columns stay in cache. Debug builds use
-/// tiny chunks so that the tests cross many chunk boundaries.
+/// sizes, at most a few MiB so a chunk's text and columns stay in cache. Debug and unit-test
+/// builds use tiny chunks so that the tests cross many chunk boundaries.
 fn chunk_target(len: usize) -> usize {
-    let min = if cfg!(debug_assertions) {
+    let min = if cfg!(debug_assertions) || cfg!(test) {
         256
     } else {
         256 << 10
     };
     let per_thread = len.div_ceil(4 * rayon::current_num_threads().max(1));
     per_thread.clamp(min, 4 << 20)
-}
-
-/// Number of `\n` in `b`, and whether it holds a `"`; one pass the compiler vectorises.
-fn count_newlines_and_quotes(b: &[u8]) -> (usize, bool) {
-    const LANES: usize = 32;
-    let mut newlines = 0usize;
-    let mut quote = 0u8;
-    let mut blocks = b.chunks_exact(LANES * 255);
-    for big in &mut blocks {
-        let mut acc = [0u8; LANES];
-        for block in big.chunks_exact(LANES) {
-            for i in 0..LANES {
-                acc[i] += u8::from(block[i] == b'\n');
-                quote |= u8::from(block[i] == b'"');
-            }
-        }
-        newlines += acc.iter().map(|&c| usize::from(c)).sum::<usize>();
-    }
-    for &c in blocks.remainder() {
-        newlines += usize::from(c == b'\n');
-        quote |= u8::from(c == b'"');
-    }
-    (newlines, quote != 0)
-}
-
-/// One chunk through polars' parser, with the row-count check of polars' CSV source.
-fn parse_chunk(
-    chunk: &[u8],
-    n_lines: usize,
-    parse_options: &CsvParseOptions,
-    schema: &Schema,
-    projection: &[usize],
-    check_utf8: bool,
-) -> PolarsResult<DataFrame> {
-    if check_utf8 && !validate_utf8(chunk) {
-        polars_bail!(ComputeError: "invalid utf-8 sequence");
-    }
-    let df = read_chunk(
-        chunk,
-        parse_options,
-        schema,
-        false,
-        projection,
-        0,
-        n_lines,
-        None,
-        usize::MAX,
-        chunk.len(),
-        Some(0),
-    )?;
-    if df.height() != n_lines {
-        polars_bail!(ComputeError: "CSV malformed: expected {} rows, actual {} rows", n_lines, df.height());
-    }
-    Ok(df)
 }
 
 /// Row-by-row check of a file polars rejected: the first malformed record or cell.
@@ -434,7 +383,7 @@ pub(crate) fn i64s(df: &DataFrame, name: &str) -> Vec<i64> {
 }
 
 /// Row positions of a scanned frame whose columns are read in place, chunk by chunk (the
-/// direct scan yields one chunk per parsed piece of the file; copying every column into one
+/// scan yields one or more chunks per parsed piece of the file; copying every column into one
 /// vector cost more than the row loop that reads them).
 pub(crate) struct Rows {
     /// First row of each chunk.
@@ -508,26 +457,8 @@ pub(crate) fn strs(df: &DataFrame, name: &str) -> Vec<String> {
 mod tests {
     use super::*;
 
-    /// The direct parser and polars' lazy scan agree (same frame, or both fail) on quote-free
-    /// text with many chunk boundaries, a missing final newline, CRLF, ragged and empty rows.
-    #[test]
-    fn direct_parse_matches_the_lazy_scan() {
-        let header = "a,b,skip,c,s\n";
-        let mut body = String::new();
-        for i in 0..3000 {
-            body += &format!("{i},{}.25,zz{i},{},x{}\n", i as f64 * 0.5, -i, i % 7);
-        }
-        let variants = [
-            format!("{header}{body}"),
-            format!("{header}{}", body.trim_end()),
-            format!("{header}{}", body.replace('\n', "\r\n")),
-            format!("{header}{body}5,1.0\n"),
-            format!("{header}{body}\n"),
-            format!("{header}{body}1,2,3,4,5,6,7\n"),
-            format!("{header}1,abc,x,3,y\n"),
-            header.to_string(),
-        ];
-        let schema: Schema = [
+    fn test_schema() -> Schema {
+        [
             ("a", DataType::Int64),
             ("b", DataType::Float64),
             ("skip", DataType::String),
@@ -536,34 +467,299 @@ mod tests {
         ]
         .into_iter()
         .map(|(n, t)| Field::new(n.into(), t))
-        .collect();
-        let names = ["a", "b", "c", "s"];
+        .collect()
+    }
+
+    /// Text variants: chunk boundaries, a missing final newline, CRLF, ragged and empty rows,
+    /// bad values, quoted fields (with separators, newlines and escaped quotes inside).
+    fn variants() -> Vec<String> {
+        let header = "a,b,skip,c,s\n";
+        let mut body = String::new();
+        for i in 0..3000 {
+            body += &format!("{i},{}.25,zz{i},{},x{}\n", i / 2, -i, i % 7);
+        }
+        let mut quoted = String::new();
+        for i in 0..500 {
+            quoted += &format!("{i},{}.5,\"z,{i}\n\",{},\"q\"\"{}\"\n", i / 2, -i, i % 7);
+        }
+        vec![
+            format!("{header}{body}"),
+            format!("{header}{}", body.trim_end()),
+            format!("{header}{}", body.replace('\n', "\r\n")),
+            format!("{header}{body}5,1.0\n"),
+            format!("{header}{body}1,2,3,4,5,6,7\n"),
+            format!("{header}1,abc,x,3,y\n"),
+            format!("{header}1,,x,3,y\n"),
+            format!("{header}1,2.0,x,3,\n"),
+            header.to_string(),
+            format!("{header}{quoted}"),
+            format!("{header}{}", quoted.trim_end()),
+            format!("{header}{body}{quoted}"),
+            format!("{header}{quoted}\"7\",\"1.5\",x,\"3\",y\n"),
+            format!("\"a\",\"b\",skip,c,s\n{body}"),
+            format!("{header}{}", body.replace('\n', "\r\n") + &quoted),
+        ]
+    }
+
+    /// An unterminated quote swallows the rest of the file, so the needed columns after it
+    /// are missing: an error naming the file, whether some or all columns are read.
+    #[test]
+    fn an_unterminated_quote_is_an_error() {
         let dir = tempfile::tempdir().unwrap();
-        for (k, text) in variants.iter().enumerate() {
-            let path = dir.path().join(format!("v{k}.csv"));
-            std::fs::write(&path, text).unwrap();
-            let direct = parse_direct(text.as_bytes(), &schema, &[0, 1, 3, 4])
-                .expect("no quotes: direct path")
-                .and_then(|df| df.select(names));
-            let lazy = scan_lazy(&path, schema.clone())
-                .unwrap()
-                .select(names.iter().map(|&n| col(n)).collect::<Vec<_>>())
-                .collect();
-            match (direct, lazy) {
-                (Ok(d), Ok(l)) => assert!(d.equals_missing(&l), "variant {k}:\n{d:?}\n{l:?}"),
-                (Err(_), Err(_)) => {}
-                (d, l) => panic!("variant {k}: direct {d:?}, lazy {l:?}"),
+        let path = dir.path().join("t.csv");
+        std::fs::write(
+            &path,
+            "a,b,skip,c,s\n1,2.0,x,3,y\n1,2.0,\"unterminated,3,y\n",
+        )
+        .unwrap();
+        for cols in [
+            &[int("a"), int("c")][..],
+            &[int("a"), float("b"), int("c"), string("s")],
+        ] {
+            let e = scan(&path, cols).unwrap_err();
+            assert!(e.to_string().contains("t.csv"), "{e}");
+        }
+    }
+
+    /// A blank line in the body is a row of nulls to polars (the `csv` crate skips it), so
+    /// the scan reports it as a missing value on that row, quoted file or not.
+    #[test]
+    fn a_blank_line_is_a_row_of_nulls() {
+        let header = "a,b,skip,c,s\n";
+        let row = "1,2.5,x,3,y\n";
+        for (text, blank_row) in [
+            (format!("{header}{}\n", row.repeat(300)), 301),
+            (format!("{header}{}\n{row}", row.repeat(7)), 8),
+            (
+                format!("{header}{}\n", row.repeat(30) + "1,2.5,\"q,\",3,y\n"),
+                32,
+            ),
+        ] {
+            let (got, _) = read_and_reference(&text, &[0, 1, 3, 4]);
+            let got = got.expect("read");
+            assert!(got.iter().all(|c| c.len() >= blank_row));
+            assert_eq!(got[0][blank_row - 1], Cell::Int(None));
+            assert_eq!(got[3][blank_row - 1], Cell::Str(None));
+            let dir = tempfile::tempdir().unwrap();
+            let path = dir.path().join("t.csv");
+            std::fs::write(&path, &text).unwrap();
+            match scan(&path, &[int("a"), float("b")]) {
+                Err(IngestError::Cell {
+                    row,
+                    column,
+                    message,
+                    ..
+                }) => assert_eq!(
+                    (row, column.as_str(), message.as_str()),
+                    (blank_row, "a", "missing value")
+                ),
+                other => panic!("{other:?}"),
             }
         }
     }
 
+    /// One typed cell of the reference reading: `None` is a null.
+    #[derive(Debug, Clone, PartialEq)]
+    enum Cell {
+        Int(Option<i64>),
+        Float(Option<f64>),
+        Str(Option<String>),
+    }
+
+    /// The reference reader: the `csv` crate's RFC 4180 parser (quotes, CRLF), then each
+    /// projected field typed by the standard library's parsers. An empty field is a null, so
+    /// are the missing fields of a short record (polars' rule; the scan then reports the
+    /// first null of a needed column as a missing value); the extra fields of a long record
+    /// are ignored when only some columns are read and an error otherwise (polars' rule
+    /// too). `None` when the text is not a valid table of `schema`.
+    fn reference(text: &[u8], schema: &Schema, projection: &[usize]) -> Option<Vec<Vec<Cell>>> {
+        let mut rd = csv::ReaderBuilder::new()
+            .has_headers(true)
+            .flexible(true)
+            .from_reader(text);
+        let mut cols: Vec<Vec<Cell>> = vec![Vec::new(); projection.len()];
+        for rec in rd.records() {
+            let rec = rec.ok()?;
+            if rec.len() > schema.len() && projection.len() == schema.len() {
+                return None;
+            }
+            for (out, &k) in cols.iter_mut().zip(projection) {
+                let raw = rec.get(k).unwrap_or("");
+                let cell = match schema.get_at_index(k)?.1 {
+                    DataType::Int64 => Cell::Int(match raw {
+                        "" => None,
+                        v => Some(v.parse().ok()?),
+                    }),
+                    DataType::Float64 => Cell::Float(match raw {
+                        "" => None,
+                        v => Some(v.parse().ok()?),
+                    }),
+                    _ => Cell::Str((!raw.is_empty()).then(|| raw.to_string())),
+                };
+                out.push(cell);
+            }
+        }
+        Some(cols)
+    }
+
+    /// The same frame as [`Cell`]s.
+    fn cells(df: &DataFrame) -> Vec<Vec<Cell>> {
+        df.columns()
+            .iter()
+            .map(|c| match c.dtype() {
+                DataType::Int64 => c.i64().unwrap().iter().map(Cell::Int).collect(),
+                DataType::Float64 => c.f64().unwrap().iter().map(Cell::Float).collect(),
+                _ => c
+                    .str()
+                    .unwrap()
+                    .iter()
+                    .map(|v| Cell::Str(v.map(str::to_string)))
+                    .collect(),
+            })
+            .collect()
+    }
+
+    /// A field of column kind `kind` (0 int, 1 float, 2 text) in CSV text, from `pick`.
+    fn field(kind: usize, pick: (u8, i64, bool)) -> String {
+        let (style, v, quote) = pick;
+        let text = match (kind, style % 8) {
+            (_, 0) => String::new(),
+            (0, _) => v.to_string(),
+            (1, 1) => format!("{:e}", v as f64 / 64.0),
+            (1, _) => format!("{}", v as f64 / 8.0),
+            (_, 1) => format!("x,{v}"),
+            (_, 2) => format!("line\nbreak{v}"),
+            (_, 3) => format!("say \"{v}\""),
+            (_, _) => format!("t{v}"),
+        };
+        let needs = text.contains([',', '\n', '"']);
+        if needs || (quote && !text.is_empty()) {
+            format!("\"{}\"", text.replace('"', "\"\""))
+        } else {
+            text
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig {
+            cases: 160,
+            rng_seed: proptest::test_runner::RngSeed::Fixed(0xC5F),
+            ..proptest::prelude::ProptestConfig::default()
+        })]
+        /// Whatever the text (quoted or not, CRLF or LF, final newline or not, a bad cell
+        /// or a ragged row somewhere), the reader returns what the reference reader reads,
+        /// or fails where the reference finds no valid table.
+        #[test]
+        fn reads_like_the_reference_parser(
+            rows in proptest::collection::vec(
+                proptest::collection::vec(
+                    (0u8..8, -100_000i64..100_000, proptest::prelude::any::<bool>()),
+                    5,
+                ),
+                0..400,
+            ),
+            crlf in proptest::prelude::any::<bool>(),
+            final_newline in proptest::prelude::any::<bool>(),
+            defect in proptest::option::of((0usize..400, 0u8..3)),
+            all_columns in proptest::prelude::any::<bool>(),
+        ) {
+            let kinds = [0, 1, 2, 0, 2];
+            let mut lines = vec!["a,b,skip,c,s".to_string()];
+            for row in &rows {
+                let f: Vec<String> = row
+                    .iter()
+                    .zip(kinds)
+                    .map(|(&p, k)| field(k, p))
+                    .collect();
+                lines.push(f.join(","));
+            }
+            if let Some((at, what)) = defect
+                && lines.len() > 1
+            {
+                let at = 1 + at % (lines.len() - 1);
+                match what {
+                    0 => lines[at] = "1,2.5,x".to_string(),
+                    1 => lines[at] += ",extra",
+                    _ => lines[at] = "1,oops,x,3,y".to_string(),
+                }
+            }
+            let eol = if crlf { "\r\n" } else { "\n" };
+            let mut text = lines.join(eol);
+            if final_newline {
+                text += eol;
+            }
+            let projection: &[usize] = if all_columns { &[0, 1, 2, 3, 4] } else { &[0, 1, 3, 4] };
+            let (got, want) = read_and_reference(&text, projection);
+            proptest::prop_assert!(
+                got == want,
+                "{}; text:\n{}",
+                first_difference(&got, &want),
+                text
+            );
+        }
+    }
+
+    /// Where two readings part (a short message, not the whole tables).
+    fn first_difference(got: &Option<Vec<Vec<Cell>>>, want: &Option<Vec<Vec<Cell>>>) -> String {
+        match (got, want) {
+            (Some(g), Some(w)) => {
+                for (k, (a, b)) in g.iter().zip(w).enumerate() {
+                    if a.len() != b.len() {
+                        return format!("column {k}: {} rows read, {} expected", a.len(), b.len());
+                    }
+                    if let Some(r) = (0..a.len()).find(|&r| a[r] != b[r]) {
+                        return format!(
+                            "column {k}, row {r}: {:?} read, {:?} expected",
+                            a[r], b[r]
+                        );
+                    }
+                }
+                "same".to_string()
+            }
+            (g, w) => format!("read ok: {}, expected ok: {}", g.is_some(), w.is_some()),
+        }
+    }
+
+    /// (what [`read_file`] reads, what the reference reads) from `text` as a file, the
+    /// columns `projection` of [`test_schema`]; `None` for a failure.
+    #[allow(clippy::type_complexity)]
+    fn read_and_reference(
+        text: &str,
+        projection: &[usize],
+    ) -> (Option<Vec<Vec<Cell>>>, Option<Vec<Vec<Cell>>>) {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.csv");
+        std::fs::write(&path, text).unwrap();
+        let schema = test_schema();
+        let got = read_file(
+            &path,
+            Arc::new(schema.clone()),
+            Arc::new(projection.to_vec()),
+        )
+        .unwrap()
+        .ok()
+        .map(|df| cells(&df));
+        (got, reference(text.as_bytes(), &schema, projection))
+    }
+
+    /// The corner cases, one by one, reading some and all columns: both quote-free chunked
+    /// and quoted whole-file reads.
     #[test]
-    fn quoted_files_take_the_lazy_scan() {
-        let schema: Schema = [Field::new("a".into(), DataType::String)]
-            .into_iter()
-            .collect();
-        assert!(parse_direct(b"a\n\"x\ny\"\n", &schema, &[0]).is_none());
-        assert!(parse_direct(b"\"a\"\nx\n", &schema, &[0]).is_none());
+    fn variants_read_like_the_reference_parser() {
+        let mut ok = 0;
+        for projection in [&[0, 1, 3, 4][..], &[0, 1, 2, 3, 4]] {
+            for (k, text) in variants().iter().enumerate() {
+                let (got, want) = read_and_reference(text, projection);
+                assert!(
+                    got == want,
+                    "variant {k}, columns {projection:?}: {}",
+                    first_difference(&got, &want)
+                );
+                ok += usize::from(got.is_some());
+            }
+        }
+        // and the variants are not all failures
+        assert!(ok >= 20, "{ok} variants read");
     }
 
     #[test]
@@ -576,8 +772,5 @@ mod tests {
         assert_eq!((b[0], *b.last().unwrap()), (0, body.len()));
         assert!(b[1..].iter().all(|&p| body[p - 1] == b'\n'));
         assert_eq!(chunk_bounds(b""), vec![0]);
-        assert_eq!(count_newlines_and_quotes(&body), (5000, false));
-        let long = vec![b'\n'; 100_000];
-        assert_eq!(count_newlines_and_quotes(&long).0, 100_000);
     }
 }

@@ -109,32 +109,27 @@ pub fn write_table_csv(path: &Path, table: &FeatureTable) -> Result<(), IngestEr
 /// becomes an `f64` column; identifier columns written by [`write_table_parquet`] are
 /// restored as row keys.
 pub fn read_table(path: &Path) -> Result<FeatureTable, IngestError> {
-    let Some(path_str) = path.to_str() else {
-        return Err(IngestError::file(path, "path is not valid UTF-8"));
-    };
     if !path.exists() {
         return Err(IngestError::file(path, "file not found"));
     }
     let is_parquet = path
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("parquet"));
-    let lf = if is_parquet {
-        LazyFrame::scan_parquet(PlRefPath::new(path_str), ScanArgsParquet::default())
+    let df = if is_parquet {
+        crate::cases::read_parquet_frame(path)
     } else {
         // labels such as `01` are text, not numbers
         let labels: Schema = [Field::new(RECORDING_LABEL.into(), DataType::String)]
             .into_iter()
             .collect();
-        LazyCsvReader::new(PlRefPath::new(path_str))
+        CsvReadOptions::default()
             .with_has_header(true)
             .with_infer_schema_length(Some(10_000))
-            .with_dtype_overwrite(Some(Arc::new(labels)))
-            .finish()
+            .with_schema_overwrite(Some(Arc::new(labels)))
+            .try_into_reader_with_file_path(Some(path.to_path_buf()))
+            .and_then(|r| r.finish())
     }
-    .map_err(|e| IngestError::file(path, e.to_string()))?;
-    let df = lf
-        .collect()
-        .map_err(|e| IngestError::file(path, format!("cannot read table: {e}")))?;
+    .map_err(|e| IngestError::file(path, format!("cannot read table: {e}")))?;
     if df.height() == 0 {
         return Err(IngestError::file(path, "no data rows"));
     }
