@@ -3,9 +3,9 @@
 //! Files are read with polars' eager, public CSV reader ([`CsvReader`]): an explicit schema
 //! (every column typed, the unneeded ones as text), a projection onto the needed columns,
 //! nothing inferred. A file without quote characters is memory-mapped and its body split at
-//! line ends into chunks that are parsed in parallel on the rayon pool the caller runs on,
-//! each chunk by its own reader from memory; a file with a `"` anywhere is read whole by one
-//! reader that knows about quoted fields and newlines. When polars rejects a file, a slow
+//! line ends into chunks that are parsed in parallel, each chunk by its own reader from
+//! memory; a file with a `"` anywhere is read whole by one reader that knows about quoted
+//! fields and newlines. When polars rejects a file, a slow
 //! row-by-row pass with the `csv` crate finds the first bad cell so the error can name its
 //! row and column (polars' own messages often cannot).
 
@@ -160,11 +160,11 @@ pub(crate) fn scan(path: &Path, cols: &[ColSpec]) -> Result<DataFrame, IngestErr
 /// failure; the inner one polars' verdict on the text.
 ///
 /// The file is memory-mapped (no copy, no fresh pages). Without any `"` in it, a chunk
-/// boundary is simply the next `\n`, so the body is split into chunks that are parsed in
-/// parallel on the caller's rayon pool; polars' reader would otherwise find its chunk
-/// boundaries in one serial, scalar pass over the whole file before parsing (about a third
-/// of the CPU time of a highD read), and would run on polars' own thread pool rather than
-/// the caller's. A file with a `"` is read whole, quote-aware, by one reader.
+/// boundary is simply the next `\n`, so the body is split into chunks handed out from the
+/// caller's rayon pool, one reader each. polars' reader finds its own work pieces in a
+/// serial, scalar line-counting pass (about a third of the CPU time of a highD read); over
+/// the whole file that pass would come before any parsing, per chunk it runs in parallel.
+/// A file with a `"` is read whole, quote-aware, by one reader.
 fn read_file(
     path: &Path,
     schema: SchemaRef,
@@ -220,8 +220,8 @@ fn read_csv(
 }
 
 /// Parses a quote-free CSV body (no header), split at line ends into chunks that are parsed
-/// in parallel on the rayon pool the caller runs on, each by its own reader; the chunks'
-/// frames are stacked in file order (one chunk per piece, see [`Rows`]).
+/// in parallel (handed out from the rayon pool the caller runs on), each by its own reader;
+/// the chunks' frames are stacked in file order (one or more chunks each, see [`Rows`]).
 fn read_body_chunks(
     body: &[u8],
     schema: &SchemaRef,

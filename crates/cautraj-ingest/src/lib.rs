@@ -9,9 +9,8 @@
 //!
 //! Reading uses polars' eager, public API only (no lazy engine, no crate-internal
 //! functions): the dataset CSV files go through `CsvReader` with an explicit schema and a
-//! projection onto the needed columns, quote-free files split at line ends and parsed in
-//! parallel on the caller's rayon pool; the pipeline's Parquet tables through
-//! `ParquetReader`.
+//! projection onto the needed columns, quote-free files split at line ends and the chunks
+//! parsed in parallel; the pipeline's Parquet tables through `ParquetReader`.
 //!
 //! What this crate must not do: compute interaction risk itself (it takes the trait), do
 //! any causal or planning work, or panic on bad input: every malformed file yields an
