@@ -58,6 +58,11 @@ pub struct TrajMetrics {
     pub yaw_rate_std: f64,
     /// Std of the longitudinal acceleration (m/s²).
     pub accel_std: f64,
+    /// Mean |a − a_human| of the longitudinal acceleration at matching times (m/s²): how
+    /// closely the plan's speed changes follow the human's, sample by sample, where the
+    /// std above only compares their spread.
+    #[serde(default)]
+    pub accel_dev_mean: f64,
     /// Minimum bumper gap to a laterally overlapping SV (m; `None` if never overlapping).
     pub min_gap: Option<f64>,
     /// Minimum time to collision with a laterally overlapping, closing SV (s).
@@ -161,6 +166,7 @@ pub fn metrics(
     let dt = window.scenario.dt;
     let yaw_rate: Vec<f64> = yaw.windows(2).map(|w| (w[1] - w[0]) / dt).collect();
     let acc: Vec<f64> = trace[..n].iter().map(|r| r.a).collect();
+    let adev: Vec<f64> = (0..n).map(|k| (trace[k].a - human[k].a).abs()).collect();
     let ego = &window.scenario.ego;
     let mut min_gap: Option<f64> = None;
     let mut min_ttc: Option<f64> = None;
@@ -209,6 +215,7 @@ pub fn metrics(
         yaw_std: std(&yaw),
         yaw_rate_std: std(&yaw_rate),
         accel_std: std(&acc),
+        accel_dev_mean: mean(&adev),
         min_gap,
         min_ttc,
         max_is,
@@ -360,6 +367,8 @@ pub struct PlannerRow {
     pub yaw_std_mean: f64,
     pub yaw_rate_std_mean: f64,
     pub accel_std_mean: f64,
+    #[serde(default)]
+    pub accel_dev_mean_mean: f64,
     pub max_is_mean: f64,
     /// Cases whose max IS along the plan exceeds the human's by more than 10 % (and 0.01).
     pub max_is_above_human: usize,
@@ -440,7 +449,7 @@ pub fn paired_tests(b: &[f64], c: &[f64]) -> (f64, usize, Option<f64>, Option<f6
 
 type Getter = fn(&TrajMetrics) -> Option<f64>;
 
-const METRICS: [(&str, Getter); 18] = [
+const METRICS: [(&str, Getter); 19] = [
     ("pos_dev_max", |m| Some(m.pos_dev_max)),
     ("pos_dev_mean", |m| Some(m.pos_dev_mean)),
     ("lon_dev_mean", |m| Some(m.lon_dev_mean)),
@@ -454,6 +463,7 @@ const METRICS: [(&str, Getter); 18] = [
     ("yaw_std", |m| Some(m.yaw_std)),
     ("yaw_rate_std", |m| Some(m.yaw_rate_std)),
     ("accel_std", |m| Some(m.accel_std)),
+    ("accel_dev_mean", |m| Some(m.accel_dev_mean)),
     ("min_gap", |m| m.min_gap),
     ("min_ttc", |m| m.min_ttc),
     ("max_is", |m| Some(m.max_is)),
@@ -563,6 +573,7 @@ pub fn planner_rows(cases: &[CaseResult], planners: &[&str]) -> Vec<PlannerRow> 
                 yaw_std_mean: mean(&col(|x| x.yaw_std)),
                 yaw_rate_std_mean: mean(&col(|x| x.yaw_rate_std)),
                 accel_std_mean: mean(&col(|x| x.accel_std)),
+                accel_dev_mean_mean: mean(&col(|x| x.accel_dev_mean)),
                 max_is_mean: mean(&col(|x| x.max_is)),
                 max_is_above_human: above,
                 collision_cases: m.iter().filter(|x| x.collisions > 0).count(),
@@ -615,11 +626,11 @@ impl Evaluation {
     /// Markdown planner table (rows: planners; columns: the human-likeness targets).
     pub fn planner_markdown(&self) -> String {
         let mut s = String::from(
-            "| planner | n | max pos. dev. median (m) | mean pos. dev. (m) | mean lat. dev. (m) | mean lon. dev. (m) | max lat.-speed dev. median (m/s) | mean lat.-speed dev. (m/s) | yaw-rate std (rad/s) | accel. std (m/s²) | max IS mean | IS > 1.1 × human | collision cases | fallback cases |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+            "| planner | n | max pos. dev. median (m) | mean pos. dev. (m) | mean lat. dev. (m) | mean lon. dev. (m) | max lat.-speed dev. median (m/s) | mean lat.-speed dev. (m/s) | yaw-rate std (rad/s) | accel. std (m/s²) | mean accel. dev. (m/s²) | max IS mean | IS > 1.1 × human | collision cases | fallback cases |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
         );
         for r in &self.planners {
             s.push_str(&format!(
-                "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.4} | {:.3} | {:.3} | {} | {} | {} |\n",
+                "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.4} | {:.3} | {:.3} | {:.3} | {} | {} | {} |\n",
                 r.planner,
                 r.n,
                 r.pos_dev_max_median,
@@ -630,6 +641,7 @@ impl Evaluation {
                 r.lat_speed_dev_mean_mean,
                 r.yaw_rate_std_mean,
                 r.accel_std_mean,
+                r.accel_dev_mean_mean,
                 r.max_is_mean,
                 r.max_is_above_human,
                 r.collision_cases,
@@ -1306,11 +1318,17 @@ mod tests {
         assert_eq!(m.pos_dev_max, 0.0);
         assert_eq!(m.lat_speed_dev_mean, 0.0);
         assert_eq!(m.accel_std, 0.0);
+        assert_eq!(m.accel_dev_mean, 0.0);
         assert!(m.max_is.is_finite() && m.max_is >= 0.0);
         // shifted copy: constant deviation of 1 m
         let shifted: Vec<TraceRow> = h.iter().map(|r| TraceRow { x: r.x + 1.0, ..*r }).collect();
         let m = metrics(&shifted, &h, &w, &risk, 0);
         assert!((m.pos_dev_mean - 1.0).abs() < 1e-12 && (m.pos_dev_max - 1.0).abs() < 1e-12);
+        // an acceleration offset: the std compares spreads only, the deviation sees it
+        let harder: Vec<TraceRow> = h.iter().map(|r| TraceRow { a: r.a + 0.5, ..*r }).collect();
+        let m2 = metrics(&harder, &h, &w, &risk, 0);
+        assert!((m2.accel_dev_mean - 0.5).abs() < 1e-12);
+        assert!((m2.accel_std - metrics(&h, &h, &w, &risk, 0).accel_std).abs() < 1e-12);
         // 16 stage-2 samples, 5 after t_e: the per-stage parts
         assert_eq!(w.stage2_samples, 16);
         assert!((m.lon_dev_mean_stage2 - 1.0).abs() < 1e-12 && m.lat_dev_mean_stage2 == 0.0);

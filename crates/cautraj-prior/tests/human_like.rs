@@ -100,6 +100,13 @@ fn baseline_plans_are_human_like_and_at_least_as_close_as_the_quintic() {
             <= (q.yaw_rate_std_mean - h.yaw_rate_std_mean).abs() + 1e-3,
         "{b:?} vs {q:?}"
     );
+    // the acceleration: the quintic's spread (std) is nearer the human's, the one metric
+    // where it is, but sample by sample the MPC follows the human's speed changes more
+    // closely
+    assert!(
+        b.accel_dev_mean_mean < q.accel_dev_mean_mean,
+        "{b:?} vs {q:?}"
+    );
     // and far closer than lane keeping, the floor
     let k = row(e, "lane_keeping");
     assert!(k.pos_dev_max_median > 5.0 * b.pos_dev_max_median);

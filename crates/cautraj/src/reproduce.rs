@@ -417,6 +417,7 @@ fn planner_cells(e: &Evaluation) -> Vec<Vec<String>> {
                 num(p.lat_speed_dev_mean_mean, 3),
                 num(p.yaw_rate_std_mean, 4),
                 num(p.accel_std_mean, 3),
+                num(p.accel_dev_mean_mean, 3),
                 num(p.max_is_mean, 3),
                 p.max_is_above_human.to_string(),
                 p.collision_cases.to_string(),
@@ -426,7 +427,7 @@ fn planner_cells(e: &Evaluation) -> Vec<Vec<String>> {
         .collect()
 }
 
-const PLANNER_HEADER: [&str; 16] = [
+const PLANNER_HEADER: [&str; 17] = [
     "planner",
     "cases",
     "max position dev., median (m)",
@@ -439,6 +440,7 @@ const PLANNER_HEADER: [&str; 16] = [
     "mean lateral-speed dev. (m/s)",
     "yaw-rate std (rad/s)",
     "acceleration std (m/s²)",
+    "mean acceleration dev. (m/s²)",
     "max IS, mean",
     "cases IS > 1.1 × human",
     "collision cases",
