@@ -6,6 +6,24 @@
 //! machine learning with a causal forest or a linear final stage (eqs. 11–13), refuters
 //! (placebo permutation and noise, random common cause, data subset) and diagnostics.
 //!
+//! ## Example
+//!
+//! The average effect of a treatment on data with a known effect, by generalised propensity
+//! score, through the core [`EffectEstimator`](cautraj_core::EffectEstimator) trait:
+//!
+//! ```
+//! use cautraj_causal::{GpsConfig, GpsEstimator};
+//! use cautraj_causal::synthetic::partially_linear;
+//! use cautraj_core::EffectEstimator;
+//!
+//! let (problem, true_theta) = partially_linear(600, 3, 2);
+//! let gps = GpsEstimator { config: GpsConfig { bootstrap: 20, ..GpsConfig::default() }, seed: 1 };
+//! let est = gps.estimate(&problem).unwrap();
+//! let ate = true_theta.iter().sum::<f64>() / true_theta.len() as f64;
+//! assert!(est.ate.is_finite() && est.ate_lower <= est.ate && est.ate <= est.ate_upper);
+//! assert!((est.ate - ate).abs() < 0.5, "{} vs {ate}", est.ate);
+//! ```
+//!
 //! What this crate must not do: read or write files, print, or depend on polars (the CLI
 //! does I/O); panic on bad input or return NaN (errors are [`CausalError`]); use unseeded
 //! randomness (every random draw derives from the configured seed).

@@ -12,6 +12,24 @@
 //! projection onto the needed columns, quote-free files split at line ends and the chunks
 //! parsed in parallel; the pipeline's Parquet tables through `ParquetReader`.
 //!
+//! ## Example
+//!
+//! Lane changes of a simulated recording (the same call takes a highD, CitySim, NGSIM or
+//! exiD recording read from files), each split into its three stages:
+//!
+//! ```
+//! use cautraj_ingest::{ExtractConfig, extract_recording};
+//! use cautraj_sim::{SimConfig, simulate_recording, to_recording};
+//!
+//! let cfg = SimConfig { duration_s: 300.0, ..SimConfig::default() };
+//! let rec = to_recording(&simulate_recording(&cfg, 3, 1).unwrap());
+//! let ex = extract_recording(&rec, &ExtractConfig::default());
+//! assert!(!ex.lane_changes.is_empty());
+//! for lc in &ex.lane_changes {
+//!     assert!(lc.t_s < lc.t_c && lc.t_c < lc.t_e);
+//! }
+//! ```
+//!
 //! What this crate must not do: compute interaction risk itself (it takes the trait), do
 //! any causal or planning work, or panic on bad input: every malformed file yields an
 //! [`IngestError`] that names the file, row and column. polars stays confined to this crate.

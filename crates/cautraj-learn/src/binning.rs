@@ -2,7 +2,7 @@
 //!
 //! Bin `b` of feature `f` holds the values in `(edge[b-1], edge[b]]`, so `bin(x) <= b` exactly
 //! when `x <= edge[b]`: a split found on bins ("left if bin ≤ b") is the split "left if
-//! x ≤ edge[b]" on raw values, which is how fitted trees predict new rows. With at most
+//! x ≤ edge\[b\]" on raw values, which is how fitted trees predict new rows. With at most
 //! `max_bins` distinct values every distinct value gets its own bin and the split search is
 //! exact; otherwise the edges sit at (approximately equal-count) quantiles.
 

@@ -24,6 +24,25 @@
 //! (the residual moment, relabelled per node) and grows its honest trees with
 //! [`tree::grow_tree`], keeping its own grf-style little-bag sampling and variance.
 //!
+//! ## Example
+//!
+//! Gradient boosting on Friedman #1, through the core [`cautraj_core::Regressor`]
+//! trait:
+//!
+//! ```
+//! use cautraj_core::{Predict, Regressor};
+//! use cautraj_learn::gbm::{GbmParams, GradientBoosting};
+//! use cautraj_learn::synthetic::{friedman1, rmse};
+//!
+//! let (x, y) = friedman1(2000, 1.0, 1);
+//! let (x_test, y_test) = friedman1(500, 1.0, 2);
+//! let model = GradientBoosting::new(GbmParams::default()).fit(x.as_ref(), &y).unwrap();
+//! let pred = model.predict(x_test.as_ref());
+//! let mean = y_test.iter().sum::<f64>() / y_test.len() as f64;
+//! let no_skill = rmse(&vec![mean; y_test.len()], &y_test);
+//! assert!(rmse(&pred, &y_test) < 0.5 * no_skill);
+//! ```
+//!
 //! What this crate must not do: read or write files, know about lane changes or stage
 //! variables, or panic / return NaN on bad input (non-finite input is a
 //! [`FitError::NonFinite`]).

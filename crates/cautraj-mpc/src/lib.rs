@@ -3,11 +3,11 @@
 //! The lane-change planners of cautraj (paper eqs. 14–41):
 //!
 //! * [`case`]: the one builder from an observed lane change to a planning problem;
-//! * [`reference`]: the potential-field reference path (eqs. 26–28): a lattice of
+//! * [`reference`](mod@reference): the potential-field reference path (eqs. 26–28): a lattice of
 //!   minimum-jerk candidates scored on the field (default), or the greedy step-by-step
 //!   search, joined by natural cubic splines ([`spline`]);
 //! * [`model`]: the kinematic bicycle at the rear axle (eqs. 16–20) and its linearisation
-//!   (eqs. 21–25, the paper's misprinted A[3,2] and C[3] corrected);
+//!   (eqs. 21–25, the paper's misprinted A\[3,2\] and C\[3\] corrected);
 //! * [`qp`]: the QP of one MPC step on clarabel with a fixed sparsity pattern reused through
 //!   data updates (eqs. 29–40), with an extension point ([`ExtraStateCost`]) for the
 //!   causal-prior terms of eq. 41;
@@ -18,6 +18,26 @@
 //!   keeping), on [`poly`]'s polynomial profiles;
 //! * [`benchmark`], [`example`], [`stress`]: the benchmark scenario, a synthetic example lane
 //!   change, random scenarios.
+//!
+//! ## Example
+//!
+//! The baseline planner on a synthetic left lane change, through the core
+//! [`Planner`](cautraj_core::Planner) trait:
+//!
+//! ```
+//! use cautraj_core::Planner;
+//! use cautraj_mpc::baseline::{BaselineConfig, BaselineMpc};
+//! use cautraj_mpc::example::left_lane_change;
+//!
+//! let scenario = left_lane_change(25, 30.0); // 5 s, FT 30 m ahead
+//! let planner = BaselineMpc::new(BaselineConfig::default()).unwrap();
+//! let plan = planner.plan(&scenario).unwrap();
+//! assert_eq!(plan.steps.len(), scenario.steps + 1);
+//! let end = plan.steps.last().unwrap();
+//! assert!((end.y - scenario.destination.1).abs() < 0.5, "ends near the target lane");
+//! // within the steering limit of the paper's Table 4
+//! assert!(plan.steps.iter().all(|s| s.delta.abs() <= std::f64::consts::FRAC_PI_4 + 1e-9));
+//! ```
 //!
 //! What this crate must not do: read datasets, compute the outcome `y` (it reads the risk
 //! field only for the reference path's potential), panic on bad input or solver failure, or

@@ -85,7 +85,7 @@ impl Bicycle {
     }
 
     /// Linearisation of the Euler step around `(s̄, ū)`, eqs. 21–25 with the Jacobians
-    /// derived from eq. 20 (the paper's eq. 23 A[3,2] and eq. 25 C[3] are misprinted):
+    /// derived from eq. 20 (the paper's eq. 23 A\[3,2\] and eq. 25 C\[3\] are misprinted):
     ///
     /// ```text
     /// A = I + Δt ∂f/∂s:   A[0,2] = cos φ̄ Δt,  A[0,3] = −v̄ sin φ̄ Δt,

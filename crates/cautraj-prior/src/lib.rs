@@ -11,10 +11,28 @@
 //!   `β_i = β_0 w_i`);
 //! - [`causal_mpc`]: [`CausalMpc`], the baseline planner of `cautraj-mpc` plus eq. 41's
 //!   `Σ α_i (x − xo_i)² + β_i (v − vo_i)²` through its extra-cost hook;
-//! - [`evaluate`]: the baseline and causal-prior planners and the reference planners
+//! - [`evaluate`](mod@evaluate): the baseline and causal-prior planners and the reference planners
 //!   (quintic, lane keeping) against the human trajectory of every lane change
 //!   ([`evaluate()`]), the grid search of `α_0, β_0` on a validation split ([`tune_gains`]);
 //! - [`figures`]: SVG box plots (per case and pooled) and overlays ([`write_figures`]).
+//!
+//! ## Example
+//!
+//! eq. 41's weights from the predicted effects of the three SVs' speeds, and the causal
+//! planner they configure:
+//!
+//! ```
+//! use cautraj_core::Planner;
+//! use cautraj_mpc::example::left_lane_change;
+//! use cautraj_prior::{CausalConfig, CausalMpc, SvWeights};
+//!
+//! // θ of FO, FT and BT: the FT's speed matters most
+//! let w = SvWeights::from_theta([0.01, -0.03, 0.01], 2.0, 1.0);
+//! assert!((w.w.iter().sum::<f64>() - 1.0).abs() < 1e-12 && (w.w[1] - 0.6).abs() < 1e-12);
+//! let planner = CausalMpc::new(CausalConfig::default(), w).unwrap();
+//! let plan = planner.plan(&left_lane_change(25, 30.0)).unwrap();
+//! assert_eq!(plan.steps.len(), 26);
+//! ```
 //!
 //! What this crate must not do: read datasets (it takes `&[LaneChange]` and a
 //! `FeatureTable`), estimate causal effects (it takes the CATE columns), change the QP

@@ -15,6 +15,25 @@
 //! The potential field of the planner's reference path (eqs. 26–28) is built from these
 //! fields by `cautraj-mpc`.
 //!
+//! ## Example
+//!
+//! The interaction strength of two cars in adjacent lanes falls as their gap grows:
+//!
+//! ```
+//! use cautraj_core::{InteractionRisk, VehicleState};
+//! use cautraj_risk::InteractionStrength;
+//!
+//! let car = |s: f64, d: f64, vs: f64| VehicleState {
+//!     t: 0.0, s, d, vs, vd: 0.0, a_s: 0.0, a_d: 0.0,
+//!     length: 4.5, width: 1.8, lane: 2,
+//! };
+//! let is = InteractionStrength::default();
+//! let lcv = car(0.0, 0.0, 25.0);
+//! let near = is.strength(&lcv, &car(12.0, 3.75, 22.0));
+//! let far = is.strength(&lcv, &car(90.0, 3.75, 22.0));
+//! assert!(near > far && far >= 0.0 && near.is_finite());
+//! ```
+//!
 //! What this crate must not do: read datasets or write tables (ingest does), plan or solve
 //! optimisation problems (mpc does), or depend on anything heavy (no polars, no solver).
 //! Invalid input is a typed [`RiskError`], never a panic or a NaN.

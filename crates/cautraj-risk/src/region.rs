@@ -8,7 +8,7 @@
 //! d ∈ [d − w/2 − W − max(0, −u) T_l,  d + w/2 + W + max(0, u) T_l]          W = f_W · lane width
 //! ```
 //!
-//! The paper's reference [25], which defines the region, is not available; this is the
+//! The paper's reference \[25\], which defines the region, is not available; this is the
 //! project's documented choice. Negative speeds (which a road-frame reader never produces)
 //! are clamped so that the region always contains the vehicle's body.
 

@@ -281,7 +281,7 @@ fn read(path: &Path) -> Result<String, SimError> {
 
 /// Re-creates recording `rec_id` written into `dir` from its `XX_simulation.json` (the
 /// simulator is deterministic) and checks it against the written `XX_lanechanges.json`;
-/// the result is the baseline that [`crate::intervene`] and friends need.
+/// the result is the baseline that [`crate::intervene()`] and friends need.
 pub fn resimulate(dir: &Path, rec_id: u32) -> Result<SimOutput, SimError> {
     let p = format!("{rec_id:02}_");
     let rec_path = dir.join(format!("{p}simulation.json"));

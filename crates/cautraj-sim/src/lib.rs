@@ -11,7 +11,7 @@
 //! run to a road-frame [`cautraj_core::Recording`] without files, reproduces highD 01's
 //! published statistics ([`calibration_table`]), writes CitySim-format files for that
 //! reader's tests ([`write_citysim`]) and re-runs lane changes with one stage-2
-//! variable shifted ([`intervene`], [`intervene_batch`]) for true interventional effects,
+//! variable shifted ([`intervene()`], [`intervene_batch`]) for true interventional effects,
 //! and re-drives a recorded lane change closed loop with a planner in charge of the LCV and
 //! the recorded vehicles handing over to its IDM driver when the plan makes their recorded
 //! motion unsafe ([`closed_loop`]).
@@ -22,6 +22,22 @@
 //! relaxed headway to FO and FT, responds to BT during the move and slows its lateral move
 //! for a closing BT, with driver-specific sensitivities. Both pass the calibration and both
 //! have interventional truth; `docs/SIMULATOR.md` describes the model.
+//!
+//! ## Example
+//!
+//! Two simulated minutes of traffic as a road-frame recording, without files:
+//!
+//! ```
+//! use cautraj_sim::{SimConfig, simulate_recording, to_recording};
+//!
+//! let cfg = SimConfig { duration_s: 120.0, ..SimConfig::default() };
+//! let sim = simulate_recording(&cfg, 7, 1).unwrap();
+//! let rec = to_recording(&sim);
+//! assert!(!rec.tracks.is_empty());
+//! // same seed and configuration, same traffic
+//! let again = to_recording(&simulate_recording(&cfg, 7, 1).unwrap());
+//! assert_eq!(rec.tracks.len(), again.tracks.len());
+//! ```
 //!
 //! What this crate must not do: depend on the ingest or risk crates (the lead composes
 //! sim + ingest + risk elsewhere), read datasets, or draw random numbers from shared

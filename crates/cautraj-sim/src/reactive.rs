@@ -16,41 +16,41 @@
 //!    once it has prepared for at least its own preparation time `t_prep`, MOBIL's safety
 //!    criteria hold and both the lead gap (to FT) and the lag gap (to BT) exceed critical
 //!    gaps of the log-linear form of Toledo et al. (2009), with the driver's lane-change
-//!    desire `d` lowering them as in Schakel, Knoop & van Arem (2012) ([`critical_gaps`]).
+//!    desire `d` lowering them as in Schakel, Knoop & van Arem (2012) (`critical_gaps`).
 //!    A plan whose incentive vanishes, or that waited `max_wait_s`, is abandoned: that is
 //!    the postponed or aborted lane change.
 //! 2. **Synchronisation** (Schakel et al. 2012). While preparing, the LC does not drive
 //!    past a slower FT in the adjacent lane: its acceleration is capped by IDM behind FT,
-//!    braking at most `max_sync_decel` for it ([`sync_accel`]).
+//!    braking at most `max_sync_decel` for it (`sync_accel`).
 //! 3. **Headway relaxation and attention shift** (Laval & Leclercq 2008; Schakel et al.
 //!    2012). A driver with a strong desire accepts a shorter time headway to FO and FT
-//!    during stages 1 and 2, `T_d = T (1 − ρ d)` ([`headway_factor`]); during the move the
+//!    during stages 1 and 2, `T_d = T (1 − ρ d)` (`headway_factor`); during the move the
 //!    headway kept to FO shrinks further with the lateral progress `p(τ)` of the move,
 //!    `T_d (1 − p)`, as the driver's attention moves from the lane it leaves to the target
 //!    gap; after the move the headway relaxes linearly back to `T` over
-//!    `relaxation_time_s` ([`relaxed_factor`]).
+//!    `relaxation_time_s` (`relaxed_factor`).
 //! 4. **Responding to BT during the move** (the lane changer's acceleration with respect to
 //!    the lag vehicle in forced and cooperative merging: Hidas 2005; Choudhury et al.
 //!    2007; Toledo et al. 2007). Once committed, the LC accelerates to keep BT out of its
 //!    critical lag gap and to reduce BT's closing speed,
-//!    `a_lag = 2ω max(0, v_BT − v) + ω² max(0, G_lag − g_lag)` ([`lag_accel`]); this may
+//!    `a_lag = 2ω max(0, v_BT − v) + ω² max(0, G_lag − g_lag)` (`lag_accel`); this may
 //!    exceed the car-following acceleration but not its hard limits: IDM behind FT with
 //!    zero time headway, and for FO the acceleration that still leaves FO's minimum gap
-//!    when the box leaves FO's lane ([`clearance_accel`]), nor the driver's maximum
+//!    when the box leaves FO's lane (`clearance_accel`), nor the driver's maximum
 //!    acceleration.
 //! 5. **Yielding to a closing BT in timing** (Hidas 2005's forced and cooperative changes;
 //!    MOBIL's safety criterion used as a continuous measure). Until its centre has crossed
 //!    the lane marking, the LC slows its lateral move when BT would have to brake harder
-//!    than the driver tolerates ([`hesitation_target`]); the rate multiplier follows its
+//!    than the driver tolerates (`hesitation_target`); the rate multiplier follows its
 //!    target with a time constant of `hesitation_time_s`.
 //!
 //! The sensitivities are driver-specific (traits drawn once per vehicle from a random
-//! stream of its own, [`Traits`], so the IDM and MOBIL parameters stay those of the
+//! stream of its own, `Traits`, so the IDM and MOBIL parameters stay those of the
 //! leader-only run) and depend on the conditions at the start of the move, i.e. in stage 1:
 //! the desire `d` (MOBIL's margin, which sets the relaxation, the critical gaps and the
 //! tolerance of BT's braking) and the response frequency `ω`, scaled by the lag time gap in
 //! the stimulus–sensitivity form of the GM family used by Ahmed (1999) and Toledo et al.
-//! (2007), `ω = ω_n (τ_ref / τ_lag)^γ` ([`response_frequency`]). The effects of the
+//! (2007), `ω = ω_n (τ_ref / τ_lag)^γ` (`response_frequency`). The effects of the
 //! surrounding vehicles' speeds on the outcome therefore differ from driver to driver.
 //!
 //! References: Ahmed, Ben-Akiva, Koutsopoulos & Mishalani (1996), Models of freeway lane
