@@ -72,6 +72,52 @@ pub fn progress(len: u64, what: &str, quiet: bool) -> ProgressBar {
     pb
 }
 
+/// Progress bars for the pipeline library's [`cautraj_pipeline::Observer`]: one bar per
+/// stage, hidden when quiet.
+pub struct Bars {
+    quiet: bool,
+    bar: std::sync::Mutex<Option<ProgressBar>>,
+}
+
+impl Bars {
+    pub fn new(quiet: bool) -> Self {
+        Self {
+            quiet,
+            bar: std::sync::Mutex::new(None),
+        }
+    }
+    fn with(&self, f: impl FnOnce(&mut Option<ProgressBar>)) {
+        // a panic while drawing a bar must not poison progress for the rest of the run
+        let mut guard = self.bar.lock().unwrap_or_else(|e| e.into_inner());
+        f(&mut guard);
+    }
+}
+
+impl cautraj_pipeline::Observer for Bars {
+    fn start(&self, stage: &str, total: Option<u64>) {
+        let pb = progress(total.unwrap_or(0), stage, self.quiet);
+        self.with(|b| {
+            if let Some(old) = b.replace(pb) {
+                old.finish_and_clear();
+            }
+        });
+    }
+    fn advance(&self, n: u64) {
+        self.with(|b| {
+            if let Some(pb) = b {
+                pb.inc(n);
+            }
+        });
+    }
+    fn finish(&self) {
+        self.with(|b| {
+            if let Some(pb) = b.take() {
+                pb.finish_and_clear();
+            }
+        });
+    }
+}
+
 /// Reads and extracts every recording of a highD folder (in parallel, with a progress bar).
 pub fn extract_highd(src: &HighdSource, cfg: &ExtractConfig, quiet: bool) -> Result<Extraction> {
     let files = src.files()?;
@@ -225,12 +271,7 @@ pub fn build_risk(
 ) -> Result<InteractionStrength<AnyField>> {
     let rc: RiskConfig = crate::load_json(config.map(PathBuf::as_path), "risk config")?;
     let kind: FieldKind = field.parse()?;
-    let model = InteractionStrength::new(rc.build_kind(kind)?);
-    if cases.is_empty() {
-        return Ok(model);
-    }
-    let w = cases.iter().map(|c| c.target_lane.width()).sum::<f64>() / cases.len() as f64;
-    Ok(model.with_lane_width(w)?)
+    Ok(cautraj_pipeline::risk_for_cases(kind, &rc, cases)?)
 }
 
 /// Prints min, quartiles, max and the share of zeros of a column.

@@ -8,22 +8,17 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use cautraj_core::{FeatureTable, table::TREATMENTS};
-use cautraj_ingest::{
-    Aggregate, ExtractConfig, Extraction, HighdFiles, extract_recording, feature_table,
-    read_recording, write_outputs,
-};
-use cautraj_risk::{AnyField, InteractionStrength};
-use cautraj_sim::{SimConfig, Treatment, simulate_recording, write_highd};
+use cautraj_ingest::{Aggregate, ExtractConfig, Extraction, feature_table, write_outputs};
+use cautraj_sim::Treatment;
 use clap::Args;
-use rayon::prelude::*;
 
 use crate::effects::{run_analysis, write_analysis};
 use crate::extract::{build_risk, progress};
 use crate::figures::{self, BoxGroup, Line};
 use crate::report::{Report, num};
-use crate::truth::{CaseTruth, Deltas, Responses, recording_truth};
 use cautraj_core::Planner;
 use cautraj_mpc::{QuinticPlanner, WindowEnd, case_window};
+use cautraj_pipeline::{CaseTruth, Responses};
 use cautraj_prior::{
     EvalConfig, Evaluation, GainGrid, PlannerRow, PriorConfig, TargetMode, evaluate,
     evaluate_targets, train_prior, tune_gains, write_figures,
@@ -124,105 +119,21 @@ struct Data {
     strict: Extraction,
 }
 
-fn key(id: &cautraj_core::CaseId) -> (u32, u32, i64) {
-    (id.recording, id.lcv, id.crossing_sample)
-}
-
-fn lane_width_of(cfg: &SimConfig) -> f64 {
-    let (u, l) = cfg.markings();
-    let w: Vec<f64> = u
-        .windows(2)
-        .chain(l.windows(2))
-        .map(|w| w[1] - w[0])
-        .collect();
-    w.iter().sum::<f64>() / w.len().max(1) as f64
-}
-
-/// The simulator configuration of the reproduction: the calibrated default, with an 800 m
-/// section instead of highD's 420 m. On the short section 9 % of the candidates are
-/// observed over all three stages with FO, FT and BT; on 800 m about 23 %, so the 880 cases
-/// of the paper need 14 instead of about 76 simulated recordings. Traffic and drivers are
-/// unchanged.
-pub fn sim_config() -> SimConfig {
-    SimConfig {
-        section_length: 800.0,
-        ..SimConfig::default()
-    }
-}
-
-fn simulate_data(
-    a: &ReproduceArgs,
-    target: usize,
-    risk: &InteractionStrength<AnyField>,
-    dir: &std::path::Path,
-) -> Result<Data> {
-    let cfg = sim_config();
-    let ecfg = ExtractConfig::default();
-    let strict_cfg = crate::sv_rule::strict(&ecfg);
-    let treatments = Treatment::PAPER.to_vec();
-    let deltas = Deltas {
-        long: 0.5,
-        lat: 0.1,
-    };
-    // two recordings at a time (each one's re-runs are parallel inside): a fixed batch keeps
-    // the set of simulated recordings, and so the report, the same on any number of cores,
-    // and bounds memory (a sized second batch was tried: no faster, twice the memory)
-    let batch = 2u32;
-    let pb = progress(target as u64, "simulating", a.quiet);
-    let mut ex = Extraction::default();
-    let mut strict = Extraction::default();
-    let mut truth = HashMap::new();
-    let mut recordings = 0usize;
-    let mut next = 1u32;
-    while ex.lane_changes.len() < target {
-        if next > 400 {
-            bail!(
-                "400 simulated recordings gave only {} valid lane changes",
-                ex.lane_changes.len()
-            );
-        }
-        let ids: Vec<u32> = (next..(next + batch).min(401)).collect();
-        next += ids.len() as u32;
-        let parts = ids
-            .par_iter()
-            .map(|&id| {
-                let seed = a.seed.wrapping_mul(1000).wrapping_add(id as u64);
-                let sim = simulate_recording(&cfg, seed, id)?;
-                write_highd(dir, id, &sim)?;
-                // read back through the highD reader: the pipeline sees exactly the files
-                let rec = read_recording(&HighdFiles::in_dir(dir, id))?;
-                let e = extract_recording(&rec, &ecfg);
-                let s = extract_recording(&rec, &strict_cfg);
-                let (keys, eff) = recording_truth(&sim, &treatments, deltas, &ecfg, risk);
-                pb.inc(e.lane_changes.len() as u64);
-                Ok::<_, anyhow::Error>((e, s, keys, eff))
-            })
-            .collect::<Result<Vec<_>>>()?;
-        for (e, s, keys, eff) in parts {
-            recordings += 1;
-            ex.merge(e);
-            strict.merge(s);
-            for (k, row) in keys.iter().zip(eff) {
-                if row.iter().all(Option::is_some) {
-                    truth.insert(key(k), row.into_iter().flatten().collect());
-                }
-            }
-        }
-    }
-    pb.finish_and_clear();
-    Ok(Data {
+/// The simulated data, rendered as the report's source line.
+fn simulated(d: cautraj_pipeline::SimulatedData, seed: u64) -> Data {
+    Data {
         source: format!(
             "simulator (default configuration with an {:.0} m section, {} recordings of {:.0} min, seed {})",
-            cfg.section_length,
-            recordings,
-            cfg.duration_s / 60.0,
-            a.seed
+            d.config.section_length,
+            d.recordings,
+            d.config.duration_s / 60.0,
+            seed
         ),
-        recordings,
-        extraction: ex,
-        truth: Some(truth),
-        strict,
-    })
+        recordings: d.recordings,
+        extraction: d.extraction,
+        truth: Some(d.truth),
+        strict: d.strict,
+    }
 }
 
 /// A spinner for a stage without countable steps (hidden when quiet).
@@ -470,10 +381,18 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
     // 1. data
     let t0 = Instant::now();
     let (data, risk) = if a.data == "sim" {
-        let risk =
-            build_risk("gaussian", None, &[])?.with_lane_width(lane_width_of(&sim_config()))?;
-        let d = simulate_data(a, target, &risk, &a.out.join("data"))?;
-        (d, risk)
+        let risk = cautraj_pipeline::risk_for_simulation(
+            &cautraj_risk::RiskConfig::default(),
+            &cautraj_pipeline::sim_config(),
+        )?;
+        let d = cautraj_pipeline::simulate_data(
+            a.seed,
+            target,
+            &risk,
+            &a.out.join("data"),
+            &crate::extract::Bars::new(a.quiet),
+        )?;
+        (simulated(d, a.seed), risk)
     } else {
         let ds = cautraj_ingest::Dataset::parse(&a.data).with_context(|| {
             format!(
@@ -571,7 +490,10 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
                 table
                     .ids
                     .iter()
-                    .map(|id| m.get(&key(id)).map_or(f64::NAN, |r| r[j].effect))
+                    .map(|id| {
+                        m.get(&cautraj_pipeline::case_key(id))
+                            .map_or(f64::NAN, |r| r[j].effect)
+                    })
                     .collect()
             })
             .collect()
@@ -587,7 +509,11 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
     // how the stage-2 columns respond to each treatment, over the table's cases
     let responses: Option<Responses> = data.truth.as_ref().map(|m| {
         let mut r = Responses::new(&Treatment::PAPER);
-        for row in table.ids.iter().filter_map(|id| m.get(&key(id))) {
+        for row in table
+            .ids
+            .iter()
+            .filter_map(|id| m.get(&cautraj_pipeline::case_key(id)))
+        {
             for (j, c) in row.iter().enumerate() {
                 r.add(j, c);
             }

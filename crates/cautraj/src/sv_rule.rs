@@ -6,7 +6,7 @@
 use anyhow::Result;
 use cautraj_causal::{Analysis, CausalConfig};
 use cautraj_core::table::TREATMENTS;
-use cautraj_ingest::{Aggregate, ExtractConfig, Extraction, feature_table};
+use cautraj_ingest::{Aggregate, Extraction, feature_table};
 use cautraj_risk::{AnyField, InteractionStrength};
 use serde::{Deserialize, Serialize};
 
@@ -16,13 +16,7 @@ use crate::report::{Report, num};
 /// Fewest strict cases for which the effects are estimated.
 const MIN_CASES: usize = 20;
 
-/// The strict variant of an extraction config.
-pub fn strict(cfg: &ExtractConfig) -> ExtractConfig {
-    ExtractConfig {
-        consistency_checks: true,
-        ..cfg.clone()
-    }
-}
+pub use cautraj_pipeline::strict_rule as strict;
 
 /// One treatment under both rules (DML, normalised scale and raw units).
 #[derive(Debug, Clone, Serialize, Deserialize)]

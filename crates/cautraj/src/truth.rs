@@ -1,33 +1,14 @@
 //! `cautraj truth`: the true interventional effects of the stage-2 treatments on `y`, by
-//! re-running simulated lane changes with one variable shifted (cautraj-sim) and measuring
-//! treatment and outcome through the same extraction (cautraj-ingest) and risk model
-//! (cautraj-risk) that the estimators see. Composed here so that the simulator stays free of
-//! the other stages.
-//!
-//! The same re-runs also measure how every other stage-2 column responds to the shift
-//! ([`Responses`]): a column that moves with the treatment is a descendant of it, and a
-//! back-door adjustment set must not contain it.
+//! re-running simulated lane changes with one variable shifted; the measurement is
+//! [`cautraj_pipeline::truth`], this module parses, prints and writes.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Result, bail};
-use cautraj_core::table::TABLE2_COLUMNS;
-use cautraj_core::{CaseId, FeatureTable, InteractionRisk, LaneChange};
-use cautraj_ingest::{Aggregate, ExtractConfig, extract_recording, feature_table};
-use cautraj_sim::{
-    LaneChangeLogEntry, SimOutput, Treatment, measure_interventions, resimulate,
-    simulated_recordings, to_recording,
-};
+use cautraj_pipeline::{Deltas, parse_treatments, truth_table};
 use clap::Args;
 
-use crate::extract::progress;
-
-/// Shifts of the longitudinal and lateral speed treatments (m/s).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Deltas {
-    pub long: f64,
-    pub lat: f64,
-}
+use crate::extract::Bars;
 
 #[derive(Args, Debug)]
 pub struct TruthArgs {
@@ -58,239 +39,6 @@ pub struct TruthArgs {
     pub quiet: bool,
 }
 
-/// One case's true effect of one treatment, and the response of the stage-2 columns.
-#[derive(Debug, Clone, PartialEq)]
-pub struct CaseTruth {
-    /// `(y(+δ) − y(−δ)) / (T(+δ) − T(−δ))`, T as measured on the re-runs.
-    pub effect: f64,
-    /// `(W(+δ) − W(−δ)) / (T(+δ) − T(−δ))` for every Table 2 column W, in
-    /// [`TABLE2_COLUMNS`] order (the treatment's own entry is 1); NaN where W is undefined
-    /// in a re-run (e.g. a vehicle that does not exist).
-    pub responses: Vec<f64>,
-}
-
-/// Responses of the stage-2 columns to each treatment, accumulated over cases: per
-/// (treatment, column) the count, mean and standard error of dW/dT.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Responses {
-    pub treatments: Vec<String>,
-    pub variables: Vec<String>,
-    n: Vec<Vec<usize>>,
-    sum: Vec<Vec<f64>>,
-    sum_sq: Vec<Vec<f64>>,
-}
-
-/// One (treatment, column) entry of [`Responses`].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Response {
-    pub n: usize,
-    /// Mean dW/dT over the cases (raw units of W per unit of T).
-    pub mean: f64,
-    /// Standard error of that mean.
-    pub se: f64,
-}
-
-impl Responses {
-    pub fn new(treatments: &[Treatment]) -> Self {
-        let (nt, nv) = (treatments.len(), TABLE2_COLUMNS.len());
-        Self {
-            treatments: treatments.iter().map(|t| t.name()).collect(),
-            variables: TABLE2_COLUMNS.iter().map(|s| s.to_string()).collect(),
-            n: vec![vec![0; nv]; nt],
-            sum: vec![vec![0.0; nv]; nt],
-            sum_sq: vec![vec![0.0; nv]; nt],
-        }
-    }
-    /// Adds one case's responses to treatment number `j`; non-finite entries are skipped.
-    pub fn add(&mut self, j: usize, c: &CaseTruth) {
-        for (k, &r) in c.responses.iter().enumerate().take(self.variables.len()) {
-            if r.is_finite() {
-                self.n[j][k] += 1;
-                self.sum[j][k] += r;
-                self.sum_sq[j][k] += r * r;
-            }
-        }
-    }
-    /// The response of `variable` to `treatment` (`None` if either is unknown or no case
-    /// had it).
-    pub fn get(&self, treatment: &str, variable: &str) -> Option<Response> {
-        let j = self.treatments.iter().position(|t| t == treatment)?;
-        let k = self.variables.iter().position(|v| v == variable)?;
-        let n = self.n[j][k];
-        if n == 0 {
-            return None;
-        }
-        let nf = n as f64;
-        let mean = self.sum[j][k] / nf;
-        let var = if n > 1 {
-            ((self.sum_sq[j][k] - nf * mean * mean) / (nf - 1.0)).max(0.0)
-        } else {
-            f64::NAN
-        };
-        Some(Response {
-            n,
-            mean,
-            se: (var / nf).sqrt(),
-        })
-    }
-    /// Long-format CSV: `treatment,variable,n,mean,se`.
-    pub fn to_csv(&self) -> String {
-        let mut s = String::from("treatment,variable,n,mean,se\n");
-        for t in &self.treatments {
-            for v in &self.variables {
-                if let Some(r) = self.get(t, v) {
-                    s.push_str(&format!("{t},{v},{},{},{}\n", r.n, r.mean, r.se));
-                }
-            }
-        }
-        s
-    }
-}
-
-/// The lane change of `cases` that matches a log entry: same vehicle, crossing closest to
-/// the logged one and within `tol_s` seconds (an intervention on the lateral speed moves the
-/// crossing).
-fn find_case<'a>(
-    cases: &'a [LaneChange],
-    e: &LaneChangeLogEntry,
-    fr: f64,
-    tol_s: f64,
-) -> Option<&'a LaneChange> {
-    let off = |lc: &LaneChange| (lc.t_c - e.crossing_frame as f64 / fr).abs();
-    cases
-        .iter()
-        .filter(|lc| lc.id.lcv == e.vehicle && off(lc) <= tol_s)
-        .min_by(|a, b| off(a).total_cmp(&off(b)))
-}
-
-/// True effects for every valid lane change of one simulated recording: the row keys, and
-/// per treatment the effect and the stage-2 responses (`None` where the re-run could not be
-/// evaluated).
-pub fn recording_truth(
-    baseline: &SimOutput,
-    treatments: &[Treatment],
-    delta: Deltas,
-    cfg: &ExtractConfig,
-    risk: &dyn InteractionRisk,
-) -> (Vec<CaseId>, Vec<Vec<Option<CaseTruth>>>) {
-    let fr = baseline.frame_rate as f64;
-    let rec = to_recording(baseline);
-    let ex = extract_recording(&rec, cfg);
-    let mut ids = Vec::new();
-    let mut log_idx = Vec::new();
-    for lc in &ex.lane_changes {
-        if let Some(k) = baseline.lane_changes.iter().position(|e| {
-            e.vehicle == lc.id.lcv && ((lc.t_c * fr).round() - e.crossing_frame as f64).abs() <= 4.0
-        }) {
-            ids.push(lc.id.clone());
-            log_idx.push(k);
-        }
-    }
-    // per re-run: y, the measured treatment and every Table 2 column of the case
-    let measure = |sim: &SimOutput, e: &LaneChangeLogEntry, t: Treatment| {
-        let rec = to_recording(sim);
-        let ex = extract_recording(&rec, cfg);
-        let lc = find_case(&ex.lane_changes, e, fr, 2.0)?;
-        let table = feature_table(std::slice::from_ref(lc), Aggregate::Mean, None);
-        let tv = table.column(&t.name()).ok()?[0];
-        let y = lc.outcome(risk);
-        let w: Vec<f64> = TABLE2_COLUMNS
-            .iter()
-            .map(|c| table.column(c).map_or(f64::NAN, |v| v[0]))
-            .collect();
-        (y.is_finite() && tv.is_finite()).then_some((y, tv, w))
-    };
-    // longitudinal speeds are shifted by δ, lateral speeds by δ_lat (a lateral shift of the
-    // size of a longitudinal one would push an SV into another lane)
-    let (long, lat): (Vec<Treatment>, Vec<Treatment>) = treatments
-        .iter()
-        .partition(|t| matches!(t, Treatment::LongSpeed(_)));
-    let every = cautraj_sim::recording::DECIMATION;
-    let mut pairs = measure_interventions(baseline, &log_idx, &long, delta.long, every, measure);
-    pairs.extend(measure_interventions(
-        baseline, &log_idx, &lat, delta.lat, every, measure,
-    ));
-    let mut out = vec![vec![None; treatments.len()]; ids.len()];
-    for p in pairs {
-        let (Some((yp, tp, wp)), Some((ym, tm, wm))) = (p.plus, p.minus) else {
-            continue;
-        };
-        let denom = tp - tm;
-        if denom.abs() < 1e-9 {
-            continue;
-        }
-        let effect = (yp - ym) / denom;
-        if let (Some(i), Some(j)) = (
-            log_idx.iter().position(|&k| k == p.case),
-            treatments.iter().position(|t| *t == p.treatment),
-        ) && effect.is_finite()
-        {
-            out[i][j] = Some(CaseTruth {
-                effect,
-                responses: wp.iter().zip(&wm).map(|(a, b)| (a - b) / denom).collect(),
-            });
-        }
-    }
-    (ids, out)
-}
-
-/// Wide truth table: keys, `true_cate_<T>` per treatment; cases missing any treatment are
-/// dropped (and counted). With the stage-2 responses over the kept cases.
-pub fn truth_table(
-    dir: &Path,
-    treatments: &[Treatment],
-    delta: Deltas,
-    risk: &dyn InteractionRisk,
-    quiet: bool,
-) -> Result<(FeatureTable, usize, Responses)> {
-    let cfg = ExtractConfig::default();
-    let ids_in_dir = simulated_recordings(dir)?;
-    if ids_in_dir.is_empty() {
-        bail!(
-            "{}: no simulated recordings (XX_simulation.json) found",
-            dir.display()
-        );
-    }
-    let pb = progress(ids_in_dir.len() as u64, "truth", quiet);
-    let mut ids = Vec::new();
-    let mut cols: Vec<Vec<f64>> = vec![Vec::new(); treatments.len()];
-    let mut dropped = 0;
-    let mut responses = Responses::new(treatments);
-    for &id in &ids_in_dir {
-        // re-simulated bit for bit from the recorded seed and configuration (checked
-        // against the written lane-change log)
-        let baseline = resimulate(dir, id)?;
-        let (keys, eff) = recording_truth(&baseline, treatments, delta, &cfg, risk);
-        for (k, row) in keys.into_iter().zip(eff) {
-            if row.iter().all(Option::is_some) {
-                ids.push(k);
-                for (j, (c, v)) in cols.iter_mut().zip(row).enumerate() {
-                    let v = v.expect("checked");
-                    responses.add(j, &v);
-                    c.push(v.effect);
-                }
-            } else {
-                dropped += 1;
-            }
-        }
-        pb.inc(1);
-    }
-    pb.finish_and_clear();
-    let mut t = FeatureTable::new();
-    t.ids = ids;
-    for (tr, c) in treatments.iter().zip(cols) {
-        t.push_column(&format!("true_cate_{}", tr.name()), c)?;
-    }
-    Ok((t, dropped, responses))
-}
-
-pub fn parse_treatments(names: Option<&Vec<String>>) -> Result<Vec<Treatment>> {
-    match names {
-        None => Ok(Treatment::PAPER.to_vec()),
-        Some(v) => v.iter().map(|s| Ok(s.parse::<Treatment>()?)).collect(),
-    }
-}
-
 pub fn run(a: &TruthArgs) -> Result<()> {
     for (name, d) in [("--delta", a.delta), ("--delta-lat", a.delta_lat)] {
         if !(d.is_finite() && d > 0.0) {
@@ -301,9 +49,10 @@ pub fn run(a: &TruthArgs) -> Result<()> {
         long: a.delta,
         lat: a.delta_lat,
     };
-    let treatments = parse_treatments(a.treatments.as_ref())?;
+    let treatments = parse_treatments(a.treatments.as_deref())?;
     let risk = crate::extract::build_risk(&a.field, None, &[])?;
-    let (table, dropped, responses) = truth_table(&a.sim, &treatments, deltas, &risk, a.quiet)?;
+    let truth = truth_table(&a.sim, &treatments, deltas, &risk, &Bars::new(a.quiet))?;
+    let (table, dropped, responses) = (truth.table, truth.dropped, truth.responses);
     if a.out.extension().is_some_and(|e| e == "csv") {
         cautraj_ingest::write_table_csv(&a.out, &table)?;
     } else {
@@ -330,40 +79,4 @@ pub fn run(a: &TruthArgs) -> Result<()> {
     }
     println!("wrote {}", a.out.display());
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn responses_average_per_treatment_and_skip_undefined_columns() {
-        let mut r = Responses::new(&[Treatment::LongSpeed(cautraj_core::Role::Lc)]);
-        let case = |w0: f64, w1: f64| {
-            let mut responses = vec![f64::NAN; TABLE2_COLUMNS.len()];
-            responses[0] = w0;
-            responses[1] = w1;
-            CaseTruth {
-                effect: 0.0,
-                responses,
-            }
-        };
-        r.add(0, &case(1.0, 2.0));
-        r.add(0, &case(1.0, 4.0));
-        r.add(0, &case(1.0, f64::NAN));
-        let (c0, c1) = (TABLE2_COLUMNS[0], TABLE2_COLUMNS[1]);
-        let a = r.get("lc_vx2", c0).unwrap();
-        assert_eq!((a.n, a.mean, a.se), (3, 1.0, 0.0));
-        let b = r.get("lc_vx2", c1).unwrap();
-        assert_eq!(b.n, 2);
-        assert!((b.mean - 3.0).abs() < 1e-12);
-        // sd of {2, 4} is √2, se = √2 / √2 = 1
-        assert!((b.se - 1.0).abs() < 1e-12, "{}", b.se);
-        // never-defined columns and unknown names have no entry
-        assert!(r.get("lc_vx2", TABLE2_COLUMNS[2]).is_none());
-        assert!(r.get("ft_vx2", c0).is_none());
-        let csv = r.to_csv();
-        assert_eq!(csv.lines().count(), 3, "{csv}");
-        assert!(csv.starts_with("treatment,variable,n,mean,se\n"));
-    }
 }

@@ -1,0 +1,35 @@
+//! The pipeline's error type: the stage errors it passes on, and its own.
+
+use std::path::PathBuf;
+
+use cautraj_core::TableError;
+use cautraj_ingest::IngestError;
+use cautraj_risk::RiskError;
+use cautraj_sim::SimError;
+
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    #[error(transparent)]
+    Ingest(#[from] IngestError),
+    #[error(transparent)]
+    Risk(#[from] RiskError),
+    #[error(transparent)]
+    Table(#[from] TableError),
+    /// A folder meant to hold simulator output has no `XX_simulation.json`.
+    #[error("{}: no simulated recordings (XX_simulation.json) found", .0.display())]
+    NoSimulations(PathBuf),
+    /// The simulation budget ran out before enough valid lane changes were found.
+    #[error(
+        "{recordings} simulated recordings gave only {found} valid lane changes ({wanted} wanted)"
+    )]
+    TooFewCases {
+        recordings: u32,
+        found: usize,
+        wanted: usize,
+    },
+    /// A setting outside its domain.
+    #[error("{0}")]
+    Config(String),
+}
