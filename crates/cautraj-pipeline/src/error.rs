@@ -4,6 +4,8 @@ use std::path::PathBuf;
 
 use cautraj_core::TableError;
 use cautraj_ingest::IngestError;
+use cautraj_mpc::MpcError;
+use cautraj_prior::PriorError;
 use cautraj_risk::RiskError;
 use cautraj_sim::SimError;
 
@@ -17,6 +19,10 @@ pub enum PipelineError {
     Risk(#[from] RiskError),
     #[error(transparent)]
     Table(#[from] TableError),
+    #[error(transparent)]
+    Mpc(#[from] MpcError),
+    #[error(transparent)]
+    Prior(#[from] PriorError),
     /// A folder meant to hold simulator output has no `XX_simulation.json`.
     #[error("{}: no simulated recordings (XX_simulation.json) found", .0.display())]
     NoSimulations(PathBuf),

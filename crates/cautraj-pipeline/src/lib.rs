@@ -11,6 +11,9 @@
 //! - [`truth`]: the simulator's true interventional effects of the stage-2 treatments on
 //!   `y` and the responses of the other stage-2 columns, from in-memory runs
 //!   ([`recording_truth`]) or from a folder of simulated recordings ([`truth_table`]);
+//! - [`closed_loop`]: the planners driven closed loop in reacting traffic against the human
+//!   replay, with the open-loop evaluation's deviations of every run
+//!   ([`closed_loop::compare_planners`]);
 //! - [`risk`]: the one interaction-strength model of a data set, its lateral margin from
 //!   the data's lane width;
 //! - [`Observer`]: progress without printing.
@@ -42,6 +45,7 @@
 //! What this crate must not do: print, parse command-line arguments, draw figures or write
 //! reports (the CLI renders what it returns), hold stage logic that belongs in a stage crate
 //! (it composes them), or panic on bad input: errors are [`PipelineError`].
+pub mod closed_loop;
 pub mod data;
 pub mod error;
 pub mod observer;

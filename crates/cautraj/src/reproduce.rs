@@ -1147,7 +1147,7 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
     planner_section(&mut r, &eval, &eval_stage2);
 
     if a.closed_loop {
-        let cl_settings = crate::closed_loop::ClosedLoopSettings {
+        let cl_settings = cautraj_pipeline::closed_loop::ClosedLoopSettings {
             causal: eval_cfg.causal.clone(),
             quintic: eval_cfg.quintic,
             window: eval_cfg.window,
