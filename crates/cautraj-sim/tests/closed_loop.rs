@@ -435,6 +435,48 @@ fn driving_into_fo_is_an_at_fault_front_collision() {
 }
 
 #[test]
+fn a_closing_leader_gives_a_time_to_collision_inside_the_horizon() {
+    // the LCV keeps its lane at 25 m/s behind an FO at 20 m/s, 30 m bumper to bumper at
+    // t_s: the gap closes at 5 m/s and the run ends before contact
+    let probe = case(&Params::default());
+    let lead = probe.t_s - probe.times[0];
+    let half_lengths = 0.5 * (4.6 + 4.4);
+    let lc = case(&Params {
+        fo: (30.0 + half_lengths + 5.0 * lead, 20.0),
+        ..Params::default()
+    });
+    let planner = Scripted {
+        human: lc.role(Role::Lc).to_vec(),
+        decel: 0.0,
+        keep_lane: true,
+    };
+    let cfg = ClosedLoopConfig::default();
+    let run = ClosedLoopCase::new(&lc)
+        .unwrap()
+        .run(&planner, &Proximity, &cfg)
+        .unwrap();
+    let m = &run.metrics;
+    assert_eq!(m.collisions, 0, "{:?}", run.collisions);
+    // the smallest TTC is at the last sample: its gap over the closing speed, to the
+    // projection step
+    let gap_end = 30.0 - 5.0 * (run.times.last().unwrap() - lc.t_s);
+    assert!(
+        gap_end > 0.0 && gap_end / 5.0 < cfg.ttc.horizon - 0.2,
+        "{gap_end}"
+    );
+    let ttc = m.min_ttc.expect("a closing leader inside the horizon");
+    assert!(
+        (ttc - gap_end / 5.0).abs() <= cfg.ttc.step + 1e-9,
+        "{ttc} vs {}",
+        gap_end / 5.0
+    );
+    assert_eq!(m.ttc_within_bound, ttc >= cfg.ttc.threshold);
+    assert_eq!(m.time_below_ttc > 0.0, ttc < cfg.ttc.threshold);
+    let gap = m.min_gap.expect("FO overlaps laterally all along");
+    assert!((gap - gap_end).abs() < 0.05, "{gap} vs {gap_end}");
+}
+
+#[test]
 fn a_follower_that_cannot_brake_hits_the_lcv_from_behind_not_at_fault() {
     let lc = case(&Params::default());
     let cl = ClosedLoopCase::new(&lc).unwrap();
