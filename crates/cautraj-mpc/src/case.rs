@@ -6,6 +6,11 @@
 //! the LCV's observed position and longitudinal speed there; FO, FT and BT are replayed over
 //! the same samples (an SV with id 0 is left out); the road edges are the outer markings of
 //! the original and target lanes. Every planner judged on a case gets exactly this problem.
+//!
+//! [`Information::Av`] poses the same window with only what an automated vehicle knows at
+//! `t_s`: the destination is the centre of the target lane at the distance the stage-1 mean
+//! speed covers in the window, and that speed is the desired speed; where and how fast the
+//! human ends up is not given. The window's length (the judging horizon) stays the human's.
 
 use cautraj_core::{LaneChange, Role, Scenario, Stage, SvTrajectory, VehicleState};
 use serde::{Deserialize, Serialize};
@@ -26,6 +31,28 @@ pub enum WindowEnd {
     StageTwo,
 }
 
+/// What the planner is told about the end of the manoeuvre.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Information {
+    /// The human's observed position and longitudinal speed at the window's end (default).
+    #[default]
+    Destination,
+    /// What an automated vehicle knows at `t_s`: the target lane's centre line and the
+    /// stage-1 mean speed, at the distance that speed covers in the window.
+    Av,
+}
+
+impl Information {
+    /// The name used in tables and `summary.json` (`destination`, `av`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Information::Destination => "destination",
+            Information::Av => "av",
+        }
+    }
+}
+
 /// One planning problem cut from a lane change, and the human trajectory it is judged by.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CaseWindow {
@@ -41,6 +68,15 @@ pub struct CaseWindow {
 
 /// The planning problem of `lc` ending at `end` (see the module documentation).
 pub fn case_window(lc: &LaneChange, end: WindowEnd) -> Result<CaseWindow, MpcError> {
+    case_window_with(lc, end, Information::Destination)
+}
+
+/// [`case_window`] with the end of the manoeuvre told as `info` says.
+pub fn case_window_with(
+    lc: &LaneChange,
+    end: WindowEnd,
+    info: Information,
+) -> Result<CaseWindow, MpcError> {
     let bad = |reason: &str| MpcError::Input(format!("case {}: {reason}", lc.id));
     let n = lc.times.len();
     if lc.states.iter().any(|s| s.len() != n) {
@@ -94,12 +130,30 @@ pub fn case_window(lc: &LaneChange, end: WindowEnd) -> Result<CaseWindow, MpcErr
     if !(dt > 0.0 && dt.is_finite()) {
         return Err(bad("sample times are not increasing"));
     }
+    let steps = k1 - k0;
+    let (destination, desired_speed) = match info {
+        Information::Destination => ((last.s, last.d), last.vs),
+        Information::Av => {
+            let s1 = lc.role_stage(Role::Lc, Stage::One);
+            let v1 = if s1.is_empty() {
+                ego.vs
+            } else {
+                s1.iter().map(|s| s.vs).sum::<f64>() / s1.len() as f64
+            };
+            let lane = &lc.target_lane;
+            let centre = 0.5 * (lane.d_left + lane.d_right);
+            if !(v1.is_finite() && v1 > 0.0 && centre.is_finite()) {
+                return Err(bad("no usable stage-1 speed or target-lane centre"));
+            }
+            ((ego.s + v1 * steps as f64 * dt, centre), v1)
+        }
+    };
     Ok(CaseWindow {
         scenario: Scenario {
             ego,
-            destination: (last.s, last.d),
-            desired_speed: last.vs,
-            steps: k1 - k0,
+            destination,
+            desired_speed,
+            steps,
             dt,
             surrounding,
             road_edges: (lo, hi),
@@ -161,5 +215,36 @@ mod tests {
         let mut short = lc;
         short.t_e = short.t_s;
         assert!(case_window(&short, WindowEnd::StageTwo).is_err());
+    }
+
+    #[test]
+    fn the_av_window_does_not_see_where_the_human_ends() {
+        let lc = SyntheticCase::default().lane_change(1);
+        let d = case_window(&lc, WindowEnd::Settle).unwrap();
+        let av = case_window_with(&lc, WindowEnd::Settle, Information::Av).unwrap();
+        // same start, horizon, SVs and human trace; only the end of the manoeuvre differs
+        assert_eq!(av.scenario.ego, d.scenario.ego);
+        assert_eq!(av.scenario.steps, d.scenario.steps);
+        assert_eq!(av.scenario.surrounding, d.scenario.surrounding);
+        assert_eq!(av.human, d.human);
+        let s1 = lc.role_stage(Role::Lc, Stage::One);
+        let v1 = s1.iter().map(|s| s.vs).sum::<f64>() / s1.len() as f64;
+        assert!((av.scenario.desired_speed - v1).abs() < 1e-12);
+        let centre = 0.5 * (lc.target_lane.d_left + lc.target_lane.d_right);
+        let t = av.scenario.steps as f64 * av.scenario.dt;
+        assert!((av.scenario.destination.0 - (av.scenario.ego.s + v1 * t)).abs() < 1e-9);
+        assert!((av.scenario.destination.1 - centre).abs() < 1e-12);
+        // moving the human's end (position and speed) leaves the AV problem unchanged
+        let mut moved = lc.clone();
+        let k = moved.settle_index().unwrap();
+        moved.states[0][k].s += 7.0;
+        moved.states[0][k].d += 0.4;
+        moved.states[0][k].vs += 2.0;
+        let a2 = case_window_with(&moved, WindowEnd::Settle, Information::Av).unwrap();
+        assert_eq!(a2.scenario, av.scenario);
+        let d2 = case_window(&moved, WindowEnd::Settle).unwrap();
+        assert_ne!(d2.scenario.destination, d.scenario.destination);
+        assert_eq!(Information::Av.name(), "av");
+        assert_eq!(Information::default(), Information::Destination);
     }
 }

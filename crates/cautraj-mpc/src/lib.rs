@@ -66,7 +66,7 @@ pub use baseline::{
     ReferenceSampling, centre_velocities, initial_state,
 };
 pub use benchmark::{BenchmarkScenario, plan_command, run_benchmark_scenario};
-pub use case::{CaseWindow, WindowEnd, case_window};
+pub use case::{CaseWindow, Information, WindowEnd, case_window, case_window_with};
 pub use config::{Formulation, Iteration, Limits, MpcConfig, SolverConfig, Weights};
 pub use error::MpcError;
 pub use model::{Bicycle, Input, Linearisation, State};
