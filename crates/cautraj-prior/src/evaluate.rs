@@ -1095,23 +1095,6 @@ pub fn tune_gains(
     cfg: &EvalConfig,
     grid: &GainGrid,
 ) -> Result<GainSearch, PriorError> {
-    if grid.alpha0.is_empty()
-        || grid.beta0.is_empty()
-        || grid
-            .alpha0
-            .iter()
-            .chain(&grid.beta0)
-            .any(|x| !(x.is_finite() && *x >= 0.0))
-    {
-        return Err(PriorError::Config(
-            "gain grids must be non-empty, finite and >= 0".into(),
-        ));
-    }
-    if !(grid.min_improvement_se.is_finite() && grid.min_improvement_se >= 0.0) {
-        return Err(PriorError::Config(
-            "min_improvement_se must be finite and >= 0".into(),
-        ));
-    }
     if !(grid.validation_fraction > 0.0 && grid.validation_fraction <= 1.0) {
         return Err(PriorError::Config(
             "validation_fraction must be in (0, 1]".into(),
@@ -1133,7 +1116,42 @@ pub fn tune_gains(
         .zip(&rows)
         .map(|(lc, r)| Some((case_window(lc, cfg.window).ok()?, theta[(*r)?])))
         .collect();
-    let causal = CausalMpc::new(cfg.causal.clone(), SvWeights::zero())?;
+    let mut search = search_gains(&windows, &cfg.causal, grid)?;
+    search.validation = validation;
+    prior.alpha0 = search.alpha0;
+    prior.beta0 = search.beta0;
+    prior.tuning = Some(search.clone());
+    Ok(search)
+}
+
+/// The grid search of [`tune_gains`] on given planning problems, each with the CATEs
+/// `[θ_FO, θ_FT, θ_BT]` that set its eq. 41 weights (`None`: a case without a usable
+/// window or feature row, left out): per grid point the mean over cases of the mean
+/// position deviation from the human trajectory, the minimum, and the gains taken under
+/// `grid.min_improvement_se`. `validation` of the result is left empty.
+pub fn search_gains(
+    windows: &[Option<(CaseWindow, [f64; 3])>],
+    causal_cfg: &CausalConfig,
+    grid: &GainGrid,
+) -> Result<GainSearch, PriorError> {
+    if grid.alpha0.is_empty()
+        || grid.beta0.is_empty()
+        || grid
+            .alpha0
+            .iter()
+            .chain(&grid.beta0)
+            .any(|x| !(x.is_finite() && *x >= 0.0))
+    {
+        return Err(PriorError::Config(
+            "gain grids must be non-empty, finite and >= 0".into(),
+        ));
+    }
+    if !(grid.min_improvement_se.is_finite() && grid.min_improvement_se >= 0.0) {
+        return Err(PriorError::Config(
+            "min_improvement_se must be finite and >= 0".into(),
+        ));
+    }
+    let causal = CausalMpc::new(causal_cfg.clone(), SvWeights::zero())?;
     let points: Vec<(usize, usize)> = (0..grid.alpha0.len())
         .flat_map(|a| (0..grid.beta0.len()).map(move |b| (a, b)))
         .collect();
@@ -1214,7 +1232,7 @@ pub fn tune_gains(
     {
         best = (base, 0.0, 0.0);
     }
-    let search = GainSearch {
+    Ok(GainSearch {
         alpha_grid: grid.alpha0.clone(),
         beta_grid: grid.beta0.clone(),
         mean_deviation: table_dev,
@@ -1222,14 +1240,10 @@ pub fn tune_gains(
         beta0: best.2,
         best_deviation: best.0,
         baseline_deviation,
-        validation,
+        validation: Vec::new(),
         grid_minimum,
         improvement_z,
-    };
-    prior.alpha0 = best.1;
-    prior.beta0 = best.2;
-    prior.tuning = Some(search.clone());
-    Ok(search)
+    })
 }
 
 #[cfg(test)]
