@@ -17,7 +17,7 @@ use crate::dml::{
 };
 use crate::error::CausalError;
 use crate::gps::{GpsConfig, gps_estimate};
-use crate::graph::{AdjustmentRule, CausalGraph};
+use crate::graph::{AdjustmentRule, CausalGraph, GraphVariant};
 use crate::linalg::{mean, pearson, quantile, sd, sub_seed};
 use crate::normalise::{ColumnScale, EffectScale, Scale};
 use crate::refute::{
@@ -95,6 +95,8 @@ pub struct CausalConfig {
     pub outcome: String,
     pub scale: Scale,
     pub adjustment: AdjustmentRule,
+    /// Which reconstruction of the paper's graph derives the adjustment sets.
+    pub graph: GraphVariant,
     /// Effect modifiers X per treatment (default: the paper's Table 3).
     pub effect_modifiers: BTreeMap<String, Vec<String>>,
     pub nuisance: NuisanceConfig,
@@ -160,6 +162,7 @@ impl Default for CausalConfig {
             outcome: cautraj_core::table::OUTCOME.to_string(),
             scale: Scale::MinMax,
             adjustment: AdjustmentRule::Confounders,
+            graph: GraphVariant::Paper,
             effect_modifiers: table3_modifiers(),
             nuisance: NuisanceConfig::default(),
             gps: GpsConfig::default(),
@@ -305,6 +308,70 @@ pub struct Analysis {
     pub graph: CausalGraph,
 }
 
+/// One treatment's average effect (the slope of y on T) on the scales a reader may compare
+/// with, and the eq. 5 contrast of the GPS dose–response beside its average slope.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AteScales {
+    /// DML ATE per unit of T, in units of y.
+    pub raw: f64,
+    /// T min–max, y raw: the change of y over T's observed range.
+    pub t_minmax: f64,
+    /// T and y min–max (the paper's magnitudes suggest this scale).
+    pub both_minmax: f64,
+    /// T and y z-scored: standard deviations of y per standard deviation of T.
+    pub zscore: f64,
+    /// eq. 5 on the GPS dose–response: `μ(t_hi) − μ(t_lo)`, T from the lower to the upper
+    /// end of the GPS grid (its 5 % and 95 % quantiles by default), y on the analysis scale.
+    pub gps_contrast: f64,
+    /// That contrast per unit of analysis-scale T, beside [`AteScales::gps_slope`].
+    pub gps_contrast_slope: f64,
+    /// The GPS ATE: the dose–response's mean slope over the grid (eqs. 7–10).
+    pub gps_slope: f64,
+}
+
+/// [`AteScales`] of a raw ATE for the observed `t` and `y`, with the GPS dose–response of
+/// the same treatment (eq. 5 contrast). Errors on empty, non-finite or constant columns.
+pub fn ate_on_scales(
+    ate_raw: f64,
+    t: &[f64],
+    y: &[f64],
+    gps: &GpsSummary,
+) -> Result<AteScales, CausalError> {
+    let fit = |name: &str, v: &[f64], k: Scale| ColumnScale::fit(name, v, k).map(|c| c.scale);
+    let (t_mm, y_mm) = (fit("T", t, Scale::MinMax)?, fit("y", y, Scale::MinMax)?);
+    let (t_z, y_z) = (fit("T", t, Scale::ZScore)?, fit("y", y, Scale::ZScore)?);
+    let (contrast, span) = match (
+        gps.mu.first(),
+        gps.mu.last(),
+        gps.grid.first(),
+        gps.grid.last(),
+    ) {
+        (Some(m0), Some(m1), Some(g0), Some(g1)) if gps.mu.len() >= 2 => (m1 - m0, g1 - g0),
+        _ => (f64::NAN, f64::NAN),
+    };
+    Ok(AteScales {
+        raw: ate_raw,
+        t_minmax: ate_raw * t_mm,
+        both_minmax: ate_raw * t_mm / y_mm,
+        zscore: ate_raw * t_z / y_z,
+        gps_contrast: contrast,
+        gps_contrast_slope: if span > 0.0 {
+            contrast / span
+        } else {
+            f64::NAN
+        },
+        gps_slope: gps.ate.estimate,
+    })
+}
+
+impl TreatmentEffects {
+    /// The DML ATE of this treatment on every scale and the GPS eq. 5 contrast
+    /// ([`ate_on_scales`]); `t` and `y` are the raw columns the analysis saw.
+    pub fn ate_scales(&self, t: &[f64], y: &[f64]) -> Result<AteScales, CausalError> {
+        ate_on_scales(self.dml.ate_raw.estimate, t, y, &self.gps)
+    }
+}
+
 impl Analysis {
     pub fn get(&self, treatment: &str) -> Option<&TreatmentEffects> {
         self.treatments.iter().find(|t| t.treatment == treatment)
@@ -392,7 +459,7 @@ pub fn analyse_with_progress(
     cfg: &CausalConfig,
     progress: &(dyn Fn(Progress<'_>) + Sync),
 ) -> Result<Analysis, CausalError> {
-    let graph = CausalGraph::paper();
+    let graph = cfg.graph.graph();
     let names: Vec<&str> = if treatments.is_empty() {
         cautraj_core::table::TREATMENTS.to_vec()
     } else {
@@ -794,6 +861,50 @@ impl EffectEstimator for DmlEstimator {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn ate_scales_convert_the_raw_slope_and_take_the_dose_response_contrast() {
+        // T on [10, 30] (sd 20/√12·…), y on [0, 4]: a raw slope of 0.2 is 4 over T's range
+        let t: Vec<f64> = (0..=20).map(|k| 10.0 + k as f64).collect();
+        let y: Vec<f64> = t.iter().map(|v| 0.2 * (v - 10.0)).collect();
+        let eff = |e: f64| Effect {
+            estimate: e,
+            lower: e,
+            upper: e,
+        };
+        let gps = GpsSummary {
+            ate: eff(0.9),
+            ate_raw: eff(0.18),
+            grid: vec![0.05, 0.5, 0.95],
+            mu: vec![0.1, 0.5, 1.0],
+            mu_lower: vec![0.0; 3],
+            mu_upper: vec![0.0; 3],
+            placebo: None,
+            placebo_noise: None,
+        };
+        let s = ate_on_scales(0.2, &t, &y, &gps).unwrap();
+        assert_eq!(s.raw, 0.2);
+        assert!((s.t_minmax - 4.0).abs() < 1e-12);
+        assert!((s.both_minmax - 1.0).abs() < 1e-12);
+        // y is linear in T: the z-scored slope is the correlation, 1
+        assert!((s.zscore - 1.0).abs() < 1e-12);
+        assert!((s.gps_contrast - 0.9).abs() < 1e-12);
+        assert!((s.gps_contrast_slope - 1.0).abs() < 1e-12);
+        assert_eq!(s.gps_slope, 0.9);
+        // a constant column is an error, not a division by zero
+        assert!(ate_on_scales(0.2, &t, &vec![1.0; t.len()], &gps).is_err());
+        let short = GpsSummary {
+            mu: vec![0.3],
+            grid: vec![0.5],
+            ..gps
+        };
+        assert!(
+            ate_on_scales(0.2, &t, &y, &short)
+                .unwrap()
+                .gps_contrast
+                .is_nan()
+        );
+    }
+
     use super::*;
     use crate::synthetic::partially_linear;
 

@@ -64,6 +64,36 @@ pub enum AdjustmentRule {
     EarlierTiers,
 }
 
+/// Which reconstruction of the paper's graph an analysis uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GraphVariant {
+    /// [`CausalGraph::paper`]: each vehicle's stage-2 motion caused by its own stage-1 state
+    /// and the gaps it is part of (default).
+    #[default]
+    Paper,
+    /// [`CausalGraph::paper_cross_vehicle`]: the same plus the cross-vehicle paths of the
+    /// paper's section IV.
+    CrossVehicle,
+}
+
+impl GraphVariant {
+    /// The graph of this variant.
+    pub fn graph(self) -> CausalGraph {
+        match self {
+            GraphVariant::Paper => CausalGraph::paper(),
+            GraphVariant::CrossVehicle => CausalGraph::paper_cross_vehicle(),
+        }
+    }
+    /// The name used in reports (`paper`, `cross_vehicle`).
+    pub fn name(self) -> &'static str {
+        match self {
+            GraphVariant::Paper => "paper",
+            GraphVariant::CrossVehicle => "cross_vehicle",
+        }
+    }
+}
+
 /// A typed, tiered DAG.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CausalGraph {
@@ -410,6 +440,24 @@ impl CausalGraph {
             .expect("the paper graph is a valid tiered DAG")
     }
 
+    /// [`CausalGraph::paper`] with the cross-vehicle paths the paper describes in its
+    /// section IV (a surrounding vehicle's speed first changes the LCV's longitudinal
+    /// acceleration, which in turn changes the final risk): edges from the stage-2
+    /// longitudinal speeds of FO, FT and BT to the LCV's stage-2 longitudinal acceleration.
+    /// For an SV speed treatment the LCV's stage-2 acceleration and speed become mediators,
+    /// so the default adjustment rule no longer holds them fixed. Like the default graph,
+    /// this is a reconstruction: the paper draws its graph but lists no edges.
+    pub fn paper_cross_vehicle() -> Self {
+        let mut g = Self::paper();
+        for sv in ["fo", "ft", "bt"] {
+            g.add_edge(&format!("{sv}_vx2"), "lc_ax2")
+                .expect("the cross-vehicle nodes exist");
+        }
+        g.topological_order()
+            .expect("the cross-vehicle edges stay within stage 2 and keep the graph acyclic");
+        g
+    }
+
     fn paper_with(outcome: &str) -> Result<Self, CausalError> {
         use cautraj_core::table::{TABLE1_COLUMNS, TABLE2_COLUMNS};
         let mut g = Self::new();
@@ -490,6 +538,34 @@ mod tests {
     use super::*;
     use cautraj_core::table::{OUTCOME, TREATMENTS};
     use proptest::prelude::*;
+
+    #[test]
+    fn the_cross_vehicle_variant_makes_the_lcv_acceleration_a_mediator() {
+        let p = CausalGraph::paper();
+        let c = GraphVariant::CrossVehicle.graph();
+        assert!(c.is_acyclic());
+        assert_eq!(c.n_edges(), p.n_edges() + 3);
+        for sv in ["fo_vx2", "ft_vx2", "bt_vx2"] {
+            assert!(c.has_edge(sv, "lc_ax2") && !p.has_edge(sv, "lc_ax2"));
+            let wp = p
+                .adjustment_set(sv, OUTCOME, AdjustmentRule::Confounders)
+                .unwrap();
+            let wc = c
+                .adjustment_set(sv, OUTCOME, AdjustmentRule::Confounders)
+                .unwrap();
+            // the paper graph holds the LCV's stage-2 motion fixed; the variant does not
+            assert!(
+                wp.contains(&"lc_ax2") && wp.contains(&"lc_vx2"),
+                "{sv}: {wp:?}"
+            );
+            assert!(
+                !wc.contains(&"lc_ax2") && !wc.contains(&"lc_vx2"),
+                "{sv}: {wc:?}"
+            );
+            assert!(c.satisfies_backdoor(sv, OUTCOME, &wc).unwrap());
+        }
+        assert_eq!(GraphVariant::default().graph(), p);
+    }
 
     #[test]
     fn paper_graph_is_a_tiered_dag() {

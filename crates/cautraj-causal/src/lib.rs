@@ -42,13 +42,13 @@ pub mod synthetic;
 pub use error::CausalError;
 
 pub use analysis::{
-    Analysis, CateColumns, CausalConfig, DmlEstimator, DmlSummary, Effect, GpsEstimator,
+    Analysis, AteScales, CateColumns, CausalConfig, DmlEstimator, DmlSummary, Effect, GpsEstimator,
     GpsSummary, NuisanceConfig, Progress, TreatmentEffects, analyse, analyse_with_progress,
-    stage1_modifiers, table3_modifiers,
+    ate_on_scales, stage1_modifiers, table3_modifiers,
 };
 pub use dml::{DmlConfig, FinalStage, TuneConfig};
 pub use forest::{CausalForest, ForestConfig};
 pub use gps::GpsConfig;
-pub use graph::{AdjustmentRule, CausalGraph, Tier};
+pub use graph::{AdjustmentRule, CausalGraph, GraphVariant, Tier};
 pub use normalise::Scale;
 pub use refute::{PlaceboKind, PlaceboSummary, RefitSummary, RefuteConfig};
