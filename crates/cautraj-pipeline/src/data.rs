@@ -62,6 +62,10 @@ pub fn case_key(id: &CaseId) -> (u32, u32, i64) {
     (id.recording, id.lcv, id.crossing_sample)
 }
 
+/// True effects (and stage-2 responses) per [`case_key`], one entry per treatment of
+/// [`Treatment::PAPER`].
+pub type TruthMap = HashMap<(u32, u32, i64), Vec<CaseTruth>>;
+
 /// What [`simulate_data`] produced.
 #[derive(Debug, Clone, Default)]
 pub struct SimulatedData {
@@ -75,7 +79,7 @@ pub struct SimulatedData {
     pub strict: Extraction,
     /// True effects (and stage-2 responses) per [`case_key`], one entry per treatment of
     /// [`Treatment::PAPER`]; cases with any re-run that could not be evaluated are absent.
-    pub truth: HashMap<(u32, u32, i64), Vec<CaseTruth>>,
+    pub truth: TruthMap,
 }
 
 /// Simulates recordings `1, 2, ...` of [`sim_config`] with seeds `seed · 1000 + id` until
@@ -93,7 +97,20 @@ pub fn simulate_data(
     dir: &Path,
     observer: &dyn Observer,
 ) -> Result<SimulatedData, PipelineError> {
-    let cfg = sim_config();
+    simulate_data_with(&sim_config(), seed, target, risk, dir, observer)
+}
+
+/// [`simulate_data`] with another simulator configuration, e.g. [`sim_config`] with the
+/// `reactive` driver behaviour.
+pub fn simulate_data_with(
+    cfg: &SimConfig,
+    seed: u64,
+    target: usize,
+    risk: &dyn InteractionRisk,
+    dir: &Path,
+    observer: &dyn Observer,
+) -> Result<SimulatedData, PipelineError> {
+    let cfg = cfg.clone();
     let ecfg = ExtractConfig::default();
     let strict_cfg = strict_rule(&ecfg);
     let treatments = Treatment::PAPER.to_vec();

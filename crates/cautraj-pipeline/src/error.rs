@@ -2,6 +2,7 @@
 
 use std::path::PathBuf;
 
+use cautraj_causal::CausalError;
 use cautraj_core::TableError;
 use cautraj_ingest::IngestError;
 use cautraj_mpc::MpcError;
@@ -23,6 +24,8 @@ pub enum PipelineError {
     Mpc(#[from] MpcError),
     #[error(transparent)]
     Prior(#[from] PriorError),
+    #[error(transparent)]
+    Causal(#[from] CausalError),
     /// A folder meant to hold simulator output has no `XX_simulation.json`.
     #[error("{}: no simulated recordings (XX_simulation.json) found", .0.display())]
     NoSimulations(PathBuf),

@@ -14,6 +14,9 @@
 //! - [`closed_loop`]: the planners driven closed loop in reacting traffic against the human
 //!   replay, with the open-loop evaluation's deviations of every run
 //!   ([`closed_loop::compare_planners`]);
+//! - [`experiment`]: the causal-prior experiment: baseline, causal arms with predicted,
+//!   permuted, uniform and true effects and the quintic on the same held-out cases, with
+//!   the analysis, the prior and the gain search on their own splits ([`run_arms`]);
 //! - [`risk`]: the one interaction-strength model of a data set, its lateral margin from
 //!   the data's lane width;
 //! - [`Observer`]: progress without printing.
@@ -48,12 +51,16 @@
 pub mod closed_loop;
 pub mod data;
 pub mod error;
+pub mod experiment;
 pub mod observer;
 pub mod risk;
 pub mod truth;
 
-pub use data::{SimulatedData, case_key, sim_config, simulate_data, strict_rule};
+pub use data::{
+    SimulatedData, TruthMap, case_key, sim_config, simulate_data, simulate_data_with, strict_rule,
+};
 pub use error::PipelineError;
+pub use experiment::{ArmSettings, ArmsRun, PlanningArm, oracle_theta, run_arms};
 pub use observer::{Observer, Silent};
 pub use risk::{risk_for_cases, risk_for_simulation};
 pub use truth::{
