@@ -4,6 +4,7 @@
 //! (argument parsing, progress bars, summary tables, exit codes). No pipeline logic lives
 //! here beyond composing the stages; library crates never depend on this one.
 
+mod arms;
 mod closed_loop;
 mod config;
 mod effects;

@@ -53,7 +53,57 @@ pub struct ReproduceArgs {
     /// re-plans every 0.2 s, which adds about 1 CPU-minute on the default data.
     #[arg(long)]
     pub closed_loop: bool,
+    /// Simulated driver behaviours of the causal-prior experiment (`both`: leader-only, the
+    /// negative control, and reactive). The main reproduction runs on the first one.
+    #[arg(long, value_enum, default_value_t = BehaviourArg::Both)]
+    pub behaviour: BehaviourArg,
+    /// Baseline MPC of the causal-prior experiment: `tuned` (the default human-like
+    /// weights), `paper` (the paper-like under-damped weights of eq. 35) or `both`.
+    #[arg(long, value_enum, default_value_t = BaselineArg::Tuned)]
+    pub baseline: BaselineArg,
 }
+
+/// `--baseline` of the reproduction.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum BaselineArg {
+    Tuned,
+    Paper,
+    Both,
+}
+
+impl BaselineArg {
+    fn presets(self) -> Vec<cautraj_pipeline::ArmSettings> {
+        use cautraj_pipeline::ArmSettings as S;
+        match self {
+            BaselineArg::Tuned => vec![S::default()],
+            BaselineArg::Paper => vec![S::paper_baseline()],
+            BaselineArg::Both => vec![S::default(), S::paper_baseline()],
+        }
+    }
+}
+
+/// `--behaviour` of the reproduction.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum BehaviourArg {
+    LeaderOnly,
+    Reactive,
+    Both,
+}
+
+impl BehaviourArg {
+    fn behaviours(self) -> Vec<cautraj_sim::DriverBehaviour> {
+        use cautraj_sim::DriverBehaviour as B;
+        match self {
+            BehaviourArg::LeaderOnly => vec![B::LeaderOnly],
+            BehaviourArg::Reactive => vec![B::Reactive],
+            BehaviourArg::Both => B::ALL.to_vec(),
+        }
+    }
+}
+
+/// Fewest cases the experiment runs on: a behaviour's data with fewer valid lane changes
+/// is simulated again (same seeds, more recordings) up to this many.
+const MIN_ARMS_CASES: usize = 160;
 
 /// Headline numbers of a run, written to `summary.json` (and pinned by the golden test).
 #[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
@@ -81,6 +131,10 @@ pub struct Summary {
     /// The same planners with the window ending at `t_e` (stage 2 only).
     #[serde(default)]
     pub planners_stage2: Vec<PlannerRow>,
+    /// The causal-prior experiment: every arm, per driver behaviour and information
+    /// setting, on its held-out test cases.
+    #[serde(default)]
+    pub planning_arms: Vec<cautraj_pipeline::PlanningArm>,
 }
 
 #[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
@@ -105,6 +159,10 @@ pub struct TreatmentSummary {
     pub pre_dml_upper: f64,
     pub pre_cate_r: Option<f64>,
     pub pre_coverage: Option<f64>,
+    /// DML ATE under the paper-like graph with the cross-vehicle edges of section IV
+    /// ([`cautraj_causal::GraphVariant::CrossVehicle`]).
+    #[serde(default)]
+    pub cross_dml_ate: Option<f64>,
 }
 
 /// What the data stage produced.
@@ -123,7 +181,8 @@ struct Data {
 fn simulated(d: cautraj_pipeline::SimulatedData, seed: u64) -> Data {
     Data {
         source: format!(
-            "simulator (default configuration with an {:.0} m section, {} recordings of {:.0} min, seed {})",
+            "simulator (default configuration, {} drivers, with an {:.0} m section, {} recordings of {:.0} min, seed {})",
+            d.config.behaviour.name(),
             d.config.section_length,
             d.recordings,
             d.config.duration_s / 60.0,
@@ -203,7 +262,7 @@ fn response_section(r: &mut Report, resp: &Responses, analysis: &cautraj_causal:
             },
         ]);
     }
-    r.p("Measured on the simulator's re-runs: each lane change is re-simulated with the treatment shifted by ±δ from the start of stage 2, and every stage-2 column is measured again (`effects/stage2_responses.csv`, dW/dT per case). A column that moves is a descendant of the treatment, which the paper's graph assumes it is not; adjusting for it blocks part of the effect. *Responding*: mean response more than 3 standard errors from 0 over the cases. The most significant are shown as mean dW/dT ± standard error, in raw units (e.g. m per m/s for a gap's response to a speed).");
+    r.p("Measured on the simulator's re-runs: each lane change is re-simulated with the treatment shifted by ±δ from the start of stage 2, and every stage-2 column is measured again (`effects/stage2_responses.csv`, dW/dT per case). A column that moves is a descendant of the treatment, which the paper-like graph (a reconstruction) assumes it is not; adjusting for it blocks part of the effect. *Responding*: mean response more than 3 standard errors from 0 over the cases. The most significant are shown as mean dW/dT ± standard error, in raw units (e.g. m per m/s for a gap's response to a speed).");
     r.table(
         &[
             "treatment",
@@ -371,6 +430,92 @@ fn planner_section(r: &mut Report, eval: &Evaluation, stage2: &Evaluation) {
     r.table(&PLANNER_HEADER, planner_cells(stage2));
 }
 
+/// The experiment of `cautraj_pipeline::experiment` on every behaviour of
+/// `--behaviour` (simulated data), or once on a data set without truth. The main data
+/// serve the first behaviour when they have [`MIN_ARMS_CASES`] cases; otherwise, and for
+/// the other behaviours, the simulator runs again with the same seeds into `data_<name>`.
+fn run_arms_all(
+    a: &ReproduceArgs,
+    ex: &Extraction,
+    table: &FeatureTable,
+    truth: Option<&cautraj_pipeline::TruthMap>,
+    risk: &dyn cautraj_core::InteractionRisk,
+    target: usize,
+) -> Result<Vec<cautraj_pipeline::ArmsRun>> {
+    let presets: Vec<cautraj_pipeline::ArmSettings> = a
+        .baseline
+        .presets()
+        .into_iter()
+        .map(|s| cautraj_pipeline::ArmSettings { seed: a.seed, ..s })
+        .collect();
+    let bars = crate::extract::Bars::new(a.quiet);
+    let mut runs = Vec::new();
+    let Some(truth) = truth else {
+        if ex.lane_changes.len() < 40 {
+            return Ok(runs);
+        }
+        let none = vec![None; ex.lane_changes.len()];
+        let name = a.data.split(':').next().unwrap_or("data");
+        for settings in &presets {
+            runs.push(cautraj_pipeline::run_arms(
+                name,
+                &ex.lane_changes,
+                table,
+                &none,
+                risk,
+                settings,
+                &bars,
+            )?);
+        }
+        return Ok(runs);
+    };
+    for (k, b) in a.behaviour.behaviours().into_iter().enumerate() {
+        let reuse = k == 0 && ex.lane_changes.len() >= MIN_ARMS_CASES;
+        let sim = if reuse {
+            None
+        } else {
+            Some(cautraj_pipeline::simulate_data_with(
+                &cautraj_sim::SimConfig {
+                    behaviour: b,
+                    ..cautraj_pipeline::sim_config()
+                },
+                a.seed,
+                target.max(MIN_ARMS_CASES),
+                risk,
+                &a.out.join(format!("data_{}", b.name())),
+                &bars,
+            )?)
+        };
+        let (cases, t, oracle) = match &sim {
+            None => (
+                &ex.lane_changes,
+                table.clone(),
+                cautraj_pipeline::oracle_theta(&ex.lane_changes, truth),
+            ),
+            Some(d) => {
+                let cases = &d.extraction.lane_changes;
+                (
+                    cases,
+                    feature_table(cases, Aggregate::Mean, Some(risk)),
+                    cautraj_pipeline::oracle_theta(cases, &d.truth),
+                )
+            }
+        };
+        for settings in &presets {
+            runs.push(cautraj_pipeline::run_arms(
+                b.name(),
+                cases,
+                &t,
+                &oracle,
+                risk,
+                settings,
+                &bars,
+            )?);
+        }
+    }
+    Ok(runs)
+}
+
 pub fn run(a: &ReproduceArgs) -> Result<()> {
     let t_all = Instant::now();
     let mut timings: Vec<(&str, f64)> = Vec::new();
@@ -385,7 +530,11 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
             &cautraj_risk::RiskConfig::default(),
             &cautraj_pipeline::sim_config(),
         )?;
-        let d = cautraj_pipeline::simulate_data(
+        let d = cautraj_pipeline::simulate_data_with(
+            &cautraj_sim::SimConfig {
+                behaviour: a.behaviour.behaviours()[0],
+                ..cautraj_pipeline::sim_config()
+            },
             a.seed,
             target,
             &risk,
@@ -466,6 +615,19 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
     write_analysis(&a.out.join("effects_pre_treatment"), &table, &pre)?;
     timings.push((
         "causal effects, pre-treatment adjustment (DML, GPS)",
+        t0.elapsed().as_secs_f64(),
+    ));
+    // the paper-like graph with the cross-vehicle edges of its section IV (no refuters)
+    let t0 = Instant::now();
+    let cross_cfg = cautraj_causal::CausalConfig {
+        graph: cautraj_causal::GraphVariant::CrossVehicle,
+        refute: pre_cfg.refute.clone(),
+        ..ccfg.clone()
+    };
+    let cross = run_analysis(&table, &[], &cross_cfg, a.quiet)?;
+    write_analysis(&a.out.join("effects_cross_vehicle"), &table, &cross)?;
+    timings.push((
+        "causal effects, cross-vehicle graph (DML, GPS)",
         t0.elapsed().as_secs_f64(),
     ));
     // the strict surrounding-vehicle rule on the same recordings, for comparison
@@ -680,7 +842,7 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
     ));
     r.figure(
         "causal_graph.svg",
-        "Staged causal graph (stage 1 → stage 2 → y)",
+        "Staged causal graph (stage 1 → stage 2 → y), a reconstruction of the paper's: it draws the graph but lists no edges",
         graph_svg(&analysis.graph),
     );
 
@@ -712,9 +874,12 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
             .collect(),
         planners: eval.planners.clone(),
         planners_stage2: eval_stage2.planners.clone(),
+        planning_arms: Vec::new(),
     };
     for (j, tname) in TREATMENTS.iter().enumerate() {
-        let (Some(te), Some(pe)) = (analysis.get(tname), pre.get(tname)) else {
+        let (Some(te), Some(pe), Some(ce)) =
+            (analysis.get(tname), pre.get(tname), cross.get(tname))
+        else {
             continue;
         };
         let truth = truth_cols.as_ref().map(|tc| &tc[j]);
@@ -773,6 +938,7 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
             pre_dml_upper: pe.dml.ate.upper,
             pre_cate_r: known.then_some(pre_r),
             pre_coverage: known.then_some(pre_cover),
+            cross_dml_ate: Some(ce.dml.ate.estimate),
         });
         let holds = |e: &cautraj_causal::Effect| {
             if known {
@@ -794,6 +960,8 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
             num(truth_norm, 3),
             ci(&te.dml.ate),
             holds(&te.dml.ate),
+            ci(&ce.dml.ate),
+            holds(&ce.dml.ate),
             ci(&pe.dml.ate),
             holds(&pe.dml.ate),
             num(pe.dml.r2_treatment, 3),
@@ -872,16 +1040,51 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
     for w in &analysis.warnings {
         r.p(format!("Warning: {w}"));
     }
+    r.h(3, "The same average effects on every scale");
+    r.p("The DML ATE above, converted: raw (per unit of T, in units of y), T min–max with y raw (the change of y over T's observed range), both min–max (the scale of the table above and, apparently, of the paper's magnitudes), and both z-scored (standard deviations of y per standard deviation of T). Beside them the GPS dose–response as eq. 5 defines the effect, the contrast μ(q95) − μ(q05) between T's 5 % and 95 % quantiles (min–max y), per unit of min–max T next to the GPS average slope. A sign and a rank are all these numbers can share with the paper's: its scale is not stated.");
+    let scale_rows = TREATMENTS
+        .iter()
+        .filter_map(|t| {
+            let te = analysis.get(t)?;
+            let s = te.ate_scales(table.column(t).ok()?, y).ok()?;
+            Some(vec![
+                t.to_string(),
+                num(s.raw, 4),
+                num(s.t_minmax, 4),
+                num(s.both_minmax, 3),
+                num(s.zscore, 3),
+                num(s.gps_contrast, 3),
+                num(s.gps_contrast_slope, 3),
+                num(s.gps_slope, 3),
+            ])
+        })
+        .collect();
+    r.table(
+        &[
+            "treatment",
+            "DML raw",
+            "T min–max, y raw",
+            "both min–max",
+            "z-score",
+            "GPS μ(q95) − μ(q05)",
+            "per unit T",
+            "GPS mean slope",
+        ],
+        scale_rows,
+    );
     r.h(
         3,
-        "Adjustment set: the paper's graph versus pre-treatment variables",
+        "Adjustment set: the paper-like graph, its cross-vehicle variant and pre-treatment variables",
     );
-    r.p("The paper's graph (above) adjusts for the other stage-2 variables: the gaps, accelerations and the other vehicles' speeds over stage 2. They are window means over the manoeuvre, so a change of the treatment at the start of stage 2 moves them too, and holding them fixed answers a different question than the intervention. The pre-treatment variant adjusts for the 22 stage-1 variables only, with the Table 3 gaps taken at stage 1 as effect modifiers (`CausalConfig::pre_treatment`, no refuters). On simulated data, `holds` says whether the 95 % interval contains the simulator's true effect.");
+    r.p("Every graph here is a reconstruction: the paper draws its causal graph but lists no edges. The *paper-like* graph (above) gives each vehicle's stage-2 motion its own stage-1 state and the gaps it is part of as causes; *+ cross-vehicle edges* adds the paths of the paper's section IV, from the FO, FT and BT stage-2 speeds to the LCV's stage-2 longitudinal acceleration (`GraphVariant::CrossVehicle`), so that for an SV speed the LCV's stage-2 acceleration and speed are mediators and no longer adjusted for (no refuters).");
+    r.p("The paper-like graph adjusts for the other stage-2 variables: the gaps, accelerations and the other vehicles' speeds over stage 2. They are window means over the manoeuvre, so a change of the treatment at the start of stage 2 moves them too, and holding them fixed answers a different question than the intervention. The pre-treatment variant adjusts for the 22 stage-1 variables only, with the Table 3 gaps taken at stage 1 as effect modifiers (`CausalConfig::pre_treatment`, no refuters). On simulated data, `holds` says whether the 95 % interval contains the simulator's true effect.");
     r.table(
         &[
             "treatment",
             "true ATE",
-            "DML, paper graph",
+            "DML, paper-like graph",
+            "holds",
+            "DML, + cross-vehicle edges",
             "holds",
             "DML, pre-treatment",
             "holds",
@@ -1146,6 +1349,25 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
 
     planner_section(&mut r, &eval, &eval_stage2);
 
+    // the causal-prior experiment, per simulated driver behaviour (or on the data set)
+    let t_arms = Instant::now();
+    let arm_runs = run_arms_all(a, ex, &table, data.truth.as_ref(), &risk, target)?;
+    summary.planning_arms = arm_runs.iter().flat_map(|r| r.rows.clone()).collect();
+    if arm_runs.is_empty() {
+        r.h(
+            2,
+            "Does causal knowledge make plans more human-like? (arms on held-out cases)",
+        );
+        r.p(format!(
+            "Not run: the experiment needs at least 40 valid lane changes, the data have {}.",
+            ex.lane_changes.len()
+        ));
+    } else {
+        crate::arms::report_section(&mut r, &a.out.join("planning"), &arm_runs)?;
+    }
+    let arms_s = t_arms.elapsed().as_secs_f64();
+    timings.push(("causal-prior experiment (arms per behaviour)", arms_s));
+
     if a.closed_loop {
         let cl_settings = cautraj_pipeline::closed_loop::ClosedLoopSettings {
             causal: eval_cfg.causal.clone(),
@@ -1227,7 +1449,13 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
         }
     }
 
-    timings.push(("report", t0.elapsed().as_secs_f64()));
+    // the report's own time, without the experiment and the closed loop run inside it
+    let inside: f64 = timings
+        .iter()
+        .filter(|(k, _)| k.starts_with("causal-prior experiment") || k.starts_with("closed loop"))
+        .map(|(_, v)| v)
+        .sum();
+    timings.push(("report", t0.elapsed().as_secs_f64() - inside));
     r.h(2, "Run");
     let mut trows: Vec<Vec<String>> = timings
         .iter()

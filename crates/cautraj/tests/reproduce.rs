@@ -32,7 +32,9 @@ fn quick_reproduction_writes_a_complete_report() {
         "## Data and lane changes",
         "## Causal graph",
         "## Average treatment effects (paper Fig. 9)",
-        "### Adjustment set: the paper's graph versus pre-treatment variables",
+        "### Adjustment set: the paper-like graph, its cross-vehicle variant and pre-treatment variables",
+        "### The same average effects on every scale",
+        "## Does causal knowledge make plans more human-like? (arms on held-out cases)",
         "### Surrounding vehicles: the paper's rule versus the strict rule",
         "## Conditional effects (paper Fig. 10)",
         "## Correlation versus causal effect (paper Fig. 16)",
@@ -136,6 +138,38 @@ fn quick_reproduction_writes_a_complete_report() {
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.path().join("summary.json")).unwrap()).unwrap();
     assert!(summary["valid"].as_u64().unwrap() >= 60);
+    // the causal-prior experiment: every arm for both behaviours and both information
+    // settings, on the same test cases within a run, with finite deviations
+    let arms = summary["planning_arms"].as_array().unwrap();
+    for b in ["leader-only", "reactive"] {
+        for info in ["av", "destination"] {
+            let rows: Vec<&serde_json::Value> = arms
+                .iter()
+                .filter(|a| a["behaviour"] == b && a["information"] == info)
+                .collect();
+            let names: Vec<&str> = rows.iter().map(|a| a["arm"].as_str().unwrap()).collect();
+            for want in [
+                "baseline",
+                "literal_mapping",
+                "tuned",
+                "grid_min",
+                "uniform",
+                "permuted",
+                "oracle",
+                "quintic",
+            ] {
+                assert!(names.contains(&want), "{b} {info}: {want} missing");
+            }
+            let n = rows[0]["n"].as_u64().unwrap();
+            assert!(n > 0 && rows.iter().all(|a| a["n"].as_u64() == Some(n)));
+            assert!(
+                rows.iter()
+                    .all(|a| a["pos_dev_mean_mean"].as_f64().unwrap().is_finite())
+            );
+            assert!(rows.iter().all(|a| a["baseline"] == "tuned"));
+        }
+    }
+    assert!(out.path().join("planning/planning_arms.json").exists());
     // the strict SV rule on the same recordings: the default's cases less the sv_changed
     // ones, with effects for all eight treatments
     let sv = &summary["sv_rule"];
