@@ -30,6 +30,11 @@ pub struct SvrParams {
     /// Memory for cached kernel rows, in MB (rows are stored in single precision; at
     /// least two rows are always cached).
     pub cache_mb: f64,
+    /// Standardise the target before the fit (its mean and standard deviation, kept by
+    /// the model to map predictions back): `c` and `epsilon` are then in units of the
+    /// target's standard deviation, so the same settings suit targets of any size (an
+    /// absolute ε of 0.1 on targets of size 10⁻² fits a constant). Off by default.
+    pub standardise_target: bool,
 }
 
 impl Default for SvrParams {
@@ -41,6 +46,7 @@ impl Default for SvrParams {
             tol: 1e-3,
             shrinking: true,
             cache_mb: 200.0,
+            standardise_target: false,
         }
     }
 }
@@ -66,9 +72,28 @@ pub struct SvrModel {
     support: Vec<f64>,
     coef: Vec<f64>,
     intercept: f64,
+    /// The target's standardisation (`y = y_mean + y_scale · f`); 0 and 1 when the target
+    /// was not standardised.
+    #[serde(default)]
+    y_mean: f64,
+    #[serde(default = "one")]
+    y_scale: f64,
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 impl SvrModel {
+    /// A prediction on the standardised target scale mapped back to the target's units
+    /// (the identity, bit for bit, when the target was not standardised).
+    fn unscale(&self, f: f64) -> f64 {
+        if self.y_mean == 0.0 && self.y_scale == 1.0 {
+            f
+        } else {
+            self.y_mean + self.y_scale * f
+        }
+    }
     pub fn n_support(&self) -> usize {
         self.coef.len()
     }
@@ -85,7 +110,7 @@ impl SvrModel {
             let d2: f64 = sv.iter().zip(&z).map(|(a, b)| (a - b) * (a - b)).sum();
             f += w * (-self.gamma * d2).exp();
         }
-        if f.is_finite() { f } else { self.intercept }
+        self.unscale(if f.is_finite() { f } else { self.intercept })
     }
     pub fn try_predict(&self, x: MatRef<'_>) -> Result<Vec<f64>, FitError> {
         crate::check_predict(x, self.n_features())?;
@@ -110,7 +135,7 @@ impl Predict for SvrModel {
                     })
                     .collect();
                 let f = kernel.weighted_sum(&z, &self.coef, self.intercept);
-                if f.is_finite() { f } else { self.intercept }
+                self.unscale(if f.is_finite() { f } else { self.intercept })
             })
             .collect()
     }
@@ -169,9 +194,23 @@ impl Svr {
         let gamma = p.gamma.unwrap_or(1.0 / nf as f64);
         let kernel = RbfKernel::new(&z, n, nf, gamma);
         let row_bytes = (n * std::mem::size_of::<f32>()) as f64;
+        let (y_mean, y_scale) = if p.standardise_target {
+            let m = y.iter().sum::<f64>() / n as f64;
+            let sd = (y.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / n as f64).sqrt();
+            (m, if sd > 0.0 && sd.is_finite() { sd } else { 1.0 })
+        } else {
+            (0.0, 1.0)
+        };
+        let y_fit: Vec<f64>;
+        let y_used: &[f64] = if p.standardise_target {
+            y_fit = y.iter().map(|v| (v - y_mean) / y_scale).collect();
+            &y_fit
+        } else {
+            y
+        };
         let sol = solve_eps_svr(
             &kernel,
-            y,
+            y_used,
             &SmoParams {
                 c: p.c,
                 epsilon: p.epsilon,
@@ -197,6 +236,8 @@ impl Svr {
                 support,
                 coef,
                 intercept,
+                y_mean,
+                y_scale,
             },
             sol,
         ))
@@ -519,6 +560,46 @@ mod tests {
         for (a, b) in back.predict(x.as_ref()).iter().zip(&pred) {
             assert!((a - b).abs() <= 1e-12 * (1.0 + b.abs()), "{a} vs {b}");
         }
+    }
+
+    #[test]
+    fn a_standardised_target_makes_the_fit_independent_of_the_target_scale() {
+        let (x, y) = random_problem(6, 150, 2);
+        let params = SvrParams {
+            standardise_target: true,
+            ..SvrParams::default()
+        };
+        let base = Svr::new(params.clone()).fit(x.as_ref(), &y).unwrap();
+        let p0 = base.predict(x.as_ref());
+        // the same problem with the target shrunk to the size of a CATE (10^-2) and shifted
+        let small: Vec<f64> = y.iter().map(|v| 0.01 * v + 3.0).collect();
+        let m = Svr::new(params).fit(x.as_ref(), &small).unwrap();
+        let p = m.predict(x.as_ref());
+        // the same fit up to the solver's tolerance (1e-3 on the standardised scale): the
+        // two standardised targets differ in their last bits
+        for (a, b) in p.iter().zip(&p0) {
+            assert!((a - (0.01 * b + 3.0)).abs() < 1e-4, "{a} vs {b}");
+        }
+        let (k, k0) = (m.n_support() as f64, base.n_support() as f64);
+        assert!((k - k0).abs() <= 0.05 * k0, "{k} vs {k0} support vectors");
+        let by_row: Vec<f64> = (0..150).map(|i| m.predict_row(x.row(i))).collect();
+        assert_eq!(by_row, p);
+        // without it, an absolute ε of 0.1 on that target fits a constant: no support vector
+        // moves off the tube and every prediction is the same
+        let raw = Svr::default().fit(x.as_ref(), &small).unwrap();
+        let pr = raw.predict(x.as_ref());
+        assert!(
+            pr.iter().all(|v| (v - pr[0]).abs() < 1e-12),
+            "{:?}",
+            &pr[..3]
+        );
+        // a model written before the field existed reads back with the identity
+        let mut v: serde_json::Value = serde_json::to_value(&raw).unwrap();
+        let o = v.as_object_mut().unwrap();
+        o.remove("y_mean");
+        o.remove("y_scale");
+        let old: SvrModel = serde_json::from_value(v).unwrap();
+        assert_eq!(old.predict(x.as_ref()), pr);
     }
 
     #[test]

@@ -101,6 +101,8 @@ impl Default for ArmSettings {
             causal,
             prior: PriorConfig {
                 cv_folds: 0,
+                // only the fitted model matters here; its own split RMSE is kept
+                compare: vec![PriorConfig::default().model],
                 ..PriorConfig::default()
             },
             grid: GainGrid {
@@ -166,7 +168,7 @@ pub struct ArmsRun {
     /// Test cases with a true effect for all three SVs (the oracle arm needs them; the other
     /// arms are planned on the same cases).
     pub n_with_truth: usize,
-    /// The prior's regressors on the training split (their own 75/25 split).
+    /// The prior's regressor on the training split (its own 75/25 split).
     pub rmse: RmseTable,
     /// The gain searches on the validation split: (information, target, search).
     pub searches: Vec<(String, String, GainSearch)>,

@@ -52,8 +52,79 @@ pub fn prior_model(kind: ModelKind) -> ModelConfig {
             p.max_bins = PRIOR_MAX_BINS;
             ModelConfig::Rf(p)
         }
-        svr => svr,
+        ModelConfig::Svr(mut p) => {
+            p.standardise_target = true;
+            ModelConfig::Svr(p)
+        }
     }
+}
+
+/// The (C, ε, γ·p) grid the prior searches for an SVR by 3-fold cross-validation on the
+/// training rows (ε in units of the target's standard deviation, γ as a multiple of
+/// 1/p for p features).
+pub const SVR_GRID: ([f64; 3], [f64; 3], [f64; 3]) =
+    ([1.0, 10.0, 100.0], [0.05, 0.1, 0.3], [0.5, 1.0, 2.0]);
+
+/// An SVR configuration with a standardised target (the prior's, [`prior_model`]) with C,
+/// ε and γ chosen by 3-fold cross-validation on `x`, `y` over [`SVR_GRID`] (lowest mean
+/// RMSE; ties to the first grid point); any other model, and an SVR on the raw target, is
+/// returned unchanged.
+fn tune_svr(model: &ModelConfig, x: MatRef<'_>, y: &[f64], seed: u64) -> ModelConfig {
+    let ModelConfig::Svr(base) = model else {
+        return model.clone();
+    };
+    if !base.standardise_target {
+        return model.clone();
+    }
+    let n = y.len();
+    if n < 6 {
+        return model.clone();
+    }
+    let folds = kfold_assignment(n, 3, seed ^ 0x5E7);
+    let p = x.ncols().max(1) as f64;
+    let (cs, es, gs) = SVR_GRID;
+    let mut points: Vec<(f64, f64, f64)> = Vec::with_capacity(27);
+    for c in cs {
+        for e in es {
+            for g in gs {
+                points.push((c, e, g / p));
+            }
+        }
+    }
+    let score = |&(c, e, g): &(f64, f64, f64)| -> f64 {
+        let cfg = ModelConfig::Svr(cautraj_learn::SvrParams {
+            c,
+            epsilon: e,
+            gamma: Some(g),
+            ..base.clone()
+        });
+        let mut total = 0.0;
+        for f in 0..3 {
+            let tr: Vec<usize> = (0..n).filter(|&i| folds[i] != f).collect();
+            let te: Vec<usize> = (0..n).filter(|&i| folds[i] == f).collect();
+            let ytr: Vec<f64> = tr.iter().map(|&i| y[i]).collect();
+            let yte: Vec<f64> = te.iter().map(|&i| y[i]).collect();
+            let Ok(m) = fit_model(&cfg, x.select_rows(&tr).as_ref(), &ytr) else {
+                return f64::INFINITY;
+            };
+            let Ok(pr) = m.try_predict(x.select_rows(&te).as_ref()) else {
+                return f64::INFINITY;
+            };
+            total += rmse(&pr, &yte);
+        }
+        total / 3.0
+    };
+    let scores: Vec<f64> = points.par_iter().map(score).collect();
+    let best = (0..points.len())
+        .min_by(|&a, &b| scores[a].total_cmp(&scores[b]))
+        .unwrap_or(0);
+    let (c, e, g) = points[best];
+    ModelConfig::Svr(cautraj_learn::SvrParams {
+        c,
+        epsilon: e,
+        gamma: Some(g),
+        ..base.clone()
+    })
 }
 
 impl Default for PriorConfig {
@@ -100,6 +171,13 @@ pub struct RmseRow {
     pub cv_rmse_sd: Option<f64>,
     /// RMSE on the held-out rows of predicting the training mean (a no-skill reference).
     pub null_rmse: f64,
+    /// Support vectors of the 75 % fit (SVR only).
+    #[serde(default)]
+    pub support_vectors: Option<usize>,
+    /// The settings chosen by cross-validation on the training rows (SVR: C, ε in target
+    /// standard deviations, γ), used for the split and the K-fold RMSE.
+    #[serde(default)]
+    pub tuned: Option<String>,
 }
 
 /// RMSE per treatment × model.
@@ -115,7 +193,7 @@ impl RmseTable {
     /// Markdown rendering (treatment, model, split RMSE, CV RMSE ± sd, null RMSE).
     pub fn to_markdown(&self) -> String {
         let mut s = format!(
-            "n_train = {}, n_test = {}, {}-fold CV\n\n| treatment | model | RMSE (75/25) | RMSE ({}-fold CV) | no-skill RMSE |\n|---|---|---|---|---|\n",
+            "n_train = {}, n_test = {}, {}-fold CV\n\n| treatment | model | RMSE (75/25) | RMSE ({}-fold CV) | no-skill RMSE | support vectors | tuned |\n|---|---|---|---|---|---|---|\n",
             self.n_train, self.n_test, self.cv_folds, self.cv_folds
         );
         for r in &self.rows {
@@ -124,8 +202,14 @@ impl RmseTable {
                 _ => "-".into(),
             };
             s.push_str(&format!(
-                "| {} | {} | {:.4} | {} | {:.4} |\n",
-                r.treatment, r.model, r.split_rmse, cv, r.null_rmse
+                "| {} | {} | {:.4} | {} | {:.4} | {} | {} |\n",
+                r.treatment,
+                r.model,
+                r.split_rmse,
+                cv,
+                r.null_rmse,
+                r.support_vectors.map_or("-".into(), |n| n.to_string()),
+                r.tuned.as_deref().unwrap_or("-")
             ));
         }
         s
@@ -390,7 +474,22 @@ fn split_and_cv(
     let yt: Vec<f64> = train.iter().map(|&i| y[i]).collect();
     let xv = x.as_ref().select_rows(test);
     let yv: Vec<f64> = test.iter().map(|&i| y[i]).collect();
+    // an SVR's C, ε and γ are chosen on the training rows only
+    let model = &tune_svr(model, xt.as_ref(), &yt, cfg.seed);
+    let tuned = match model {
+        ModelConfig::Svr(p) if p.standardise_target => Some(format!(
+            "C {}, ε {} sd, γ {:.4}",
+            p.c,
+            p.epsilon,
+            p.gamma.unwrap_or(f64::NAN)
+        )),
+        _ => None,
+    };
     let m = fit(model, xt.as_ref(), &yt, target)?;
+    let support_vectors = match &m {
+        AnyModel::Svr(s) => Some(s.n_support()),
+        _ => None,
+    };
     let split_rmse = rmse(&predict(&m, xv.as_ref(), target)?, &yv);
     let mean = yt.iter().sum::<f64>() / yt.len().max(1) as f64;
     let null_rmse = rmse(&vec![mean; yv.len()], &yv);
@@ -426,6 +525,8 @@ fn split_and_cv(
         cv_rmse,
         cv_rmse_sd,
         null_rmse,
+        support_vectors,
+        tuned,
     })
 }
 
@@ -549,6 +650,39 @@ mod tests {
             cv_folds: 3,
             ..PriorConfig::default()
         }
+    }
+
+    #[test]
+    fn the_svr_learns_cate_sized_targets_that_an_absolute_epsilon_flattens() {
+        // targets of the size of raw CATEs (10^-2): with ε = 0.1 in target units every row
+        // lies inside the tube and the SVR predicts a constant, no better than no skill
+        let (t, cate) = synthetic_table(240, 5);
+        let small: Vec<(String, Vec<f64>)> = cate
+            .into_iter()
+            .map(|(k, v)| (k, v.into_iter().map(|x| 0.01 * x).collect()))
+            .collect();
+        let run = |svr: ModelConfig| {
+            let cfg = PriorConfig {
+                compare: vec![svr],
+                cv_folds: 0,
+                ..small_cfg()
+            };
+            let (_, table) = train_prior(&t, &small, &cfg).unwrap();
+            table
+                .rows
+                .into_iter()
+                .find(|r| r.treatment == "fo_vx2")
+                .unwrap()
+        };
+        let raw = run(ModelConfig::default_for(ModelKind::Svr));
+        assert!(raw.split_rmse >= 0.9 * raw.null_rmse, "{raw:?}");
+        assert_eq!(raw.support_vectors, Some(0));
+        assert_eq!(raw.tuned, None);
+        // the prior's SVR: standardised target, C, ε and γ by cross-validation
+        let ours = run(prior_model(ModelKind::Svr));
+        assert!(ours.split_rmse < 0.5 * ours.null_rmse, "{ours:?}");
+        assert!(ours.support_vectors.is_some_and(|k| k > 0));
+        assert!(ours.tuned.as_deref().is_some_and(|s| s.starts_with('C')));
     }
 
     #[test]

@@ -1273,11 +1273,19 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
         "Prior weights: regressors from stage-1 conditions to the CATE",
     );
     r.p(format!(
-        "{} training and {} test cases (the paper's 75/25 split), plus {}-fold cross-validation. RMSE of the raw CATE (per unit of T, in units of y); the null model predicts the training mean.",
+        "{} training and {} test cases (the paper's 75/25 split), plus {}-fold cross-validation. RMSE of the raw CATE (per unit of T, in units of y); the null model predicts the training mean (no skill). The SVR standardises its target (ε and C in units of the target's standard deviation) and takes C, ε and γ from a 27-point grid by 3-fold cross-validation on the training rows; the support vectors are those of the 75 % fit.",
         rmse.n_train, rmse.n_test, rmse.cv_folds
     ));
     r.table(
-        &["treatment", "model", "split RMSE", "CV RMSE", "null RMSE"],
+        &[
+            "treatment",
+            "model",
+            "split RMSE",
+            "CV RMSE",
+            "null RMSE",
+            "support vectors",
+            "tuned",
+        ],
         rmse.rows
             .iter()
             .map(|row| {
@@ -1290,6 +1298,9 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
                         _ => "–".into(),
                     },
                     num(row.null_rmse, 5),
+                    row.support_vectors
+                        .map_or("–".into(), |n| format!("{n} of {}", rmse.n_train)),
+                    row.tuned.clone().unwrap_or_else(|| "–".into()),
                 ]
             })
             .collect(),
