@@ -176,6 +176,10 @@ pub struct ArmsRun {
     /// Per arm (in `rows` order), the per-case mean position deviation over the common
     /// test cases, for box plots.
     pub pos_dev_mean: Vec<Vec<f64>>,
+    /// Per arm, the position deviation at every sample of every common test case, pooled
+    /// (the paper's Fig. 12 pools samples); not serialised.
+    #[serde(skip)]
+    pub pos_dev_samples: Vec<Vec<f64>>,
 }
 
 /// The true per-case `[θ_FO, θ_FT, θ_BT]` of `cases` (raw units: per m/s of the SV's speed,
@@ -352,6 +356,7 @@ pub fn run_arms(
         searches: Vec::new(),
         rows: Vec::new(),
         pos_dev_mean: Vec::new(),
+        pos_dev_samples: Vec::new(),
     };
     for &info in &settings.information {
         let windows = |idx: &[usize]| -> Vec<Option<CaseWindow>> {
@@ -481,7 +486,7 @@ pub fn run_arms(
             })
             .collect::<Result<_, _>>()?;
         let base = CausalMpc::new(settings.planner.clone(), SvWeights::zero())?;
-        let per_case: Vec<Vec<Option<TrajMetrics>>> = (0..test.len())
+        let per_case: Vec<Vec<Option<Measured>>> = (0..test.len())
             .into_par_iter()
             .map(|k| {
                 let r = plan_case(
@@ -509,7 +514,14 @@ pub fn run_arms(
         let get = |a: usize, f: fn(&TrajMetrics) -> f64| -> Vec<f64> {
             common
                 .iter()
-                .map(|&k| per_case[k][a].as_ref().map_or(f64::NAN, f))
+                .map(|&k| per_case[k][a].as_ref().map_or(f64::NAN, |m| f(&m.metrics)))
+                .collect()
+        };
+        let pooled = |a: usize| -> Vec<f64> {
+            common
+                .iter()
+                .filter_map(|&k| per_case[k][a].as_ref())
+                .flat_map(|m| m.samples.iter().copied())
                 .collect()
         };
         let base_dev = get(0, |m| m.pos_dev_mean);
@@ -560,9 +572,18 @@ pub fn run_arms(
                 p_vs_uniform,
             });
             out.pos_dev_mean.push(dev);
+            out.pos_dev_samples.push(pooled(a));
         }
     }
     Ok(out)
+}
+
+/// One arm's plan of one case: its metrics and the position deviation from the human at
+/// every sample.
+#[derive(Debug, Clone)]
+struct Measured {
+    metrics: TrajMetrics,
+    samples: Vec<f64>,
 }
 
 /// Every arm of `specs` on one test case (`None` where the arm failed or the case has no
@@ -581,7 +602,7 @@ fn plan_case(
     oracle: Option<[f64; 3]>,
     has_truth: bool,
     risk: &dyn InteractionRisk,
-) -> Vec<Option<TrajMetrics>> {
+) -> Vec<Option<Measured>> {
     let none = || vec![None; specs.len()];
     let Some(w) = window else {
         return none();
@@ -590,7 +611,18 @@ fn plan_case(
         return none();
     }
     let human = human_trace(&w.human);
-    let measure = |p: &cautraj_core::Plan| metrics(&plan_trace(p), &human, w, risk, p.fallbacks);
+    let measure = |p: &cautraj_core::Plan| {
+        let t = plan_trace(p);
+        let samples = t
+            .iter()
+            .zip(&human)
+            .map(|(a, b)| (a.x - b.x).hypot(a.y - b.y))
+            .collect();
+        Measured {
+            metrics: metrics(&t, &human, w, risk, p.fallbacks),
+            samples,
+        }
+    };
     let baseline = base
         .baseline
         .plan_detailed(&w.scenario)
@@ -601,7 +633,7 @@ fn plan_case(
         .zip(planners)
         .map(|(spec, planner)| {
             let weights = match spec.weights {
-                Weights::None => return baseline,
+                Weights::None => return baseline.clone(),
                 Weights::Quintic => return quintic.plan(&w.scenario).ok().map(|p| measure(&p)),
                 Weights::Predicted { alpha0, beta0 } => {
                     SvWeights::from_theta(theta[k], alpha0, beta0)
@@ -613,7 +645,7 @@ fn plan_case(
                 Weights::Oracle { alpha0, beta0 } => SvWeights::from_theta(oracle?, alpha0, beta0),
             };
             if weights.is_zero() {
-                return baseline;
+                return baseline.clone();
             }
             let planner = CausalMpc {
                 weights,

@@ -21,7 +21,7 @@ pub fn report_section(r: &mut Report, dir: &Path, runs: &[ArmsRun]) -> Result<()
         "Does causal knowledge make plans more human-like? (arms on held-out cases)",
     );
     r.p(format!(
-        "Each driver behaviour's cases are split three ways (seeded): the DML analysis and the prior are fitted on the training split only, the eq. 41 gains are searched on the validation split, and every arm plans the same test cases. *av*: the planner knows what an automated vehicle knows at t_s (its state, the SVs replayed, the target lane's centre and the stage-1 mean speed as desired speed) but not where or how fast the human ends up; *destination*: it is also given the human's position and speed at the settling. Arms: *literal_mapping* α_i = β_i = the predicted normalised θ_i (gains 1, no tuning); *tuned* the gains the search takes (they stay 0 unless the grid minimum beats the baseline by {} paired standard errors on the validation split); *grid_min* the grid minimum's gains, taken or not; *uniform* those gains split equally; *permuted* predicted θ shuffled across the test cases; *oracle* the simulator's true per-case θ (uniform, permuted and oracle use the safe-gap grid minimum). p: two-sided paired sign test against the baseline on the per-case mean position deviation; *vs uniform*: the same against the uniform arm, i.e. what the weights' causal content adds beyond the extra eq. 41 terms themselves. {PAPER_NOTE}",
+        "Each driver behaviour's cases are split three ways (seeded): the DML analysis and the prior are fitted on the training split only, the eq. 41 gains are searched on the validation split, and every arm plans the same test cases. *av*: the planner knows what an automated vehicle knows at t_s (its state, the SVs replayed, the target lane's centre and the stage-1 mean speed as desired speed) but not where or how fast the human ends up; *destination*: it is also given the human's position and speed at the settling. Arms: *literal_mapping* α_i = β_i = the predicted normalised θ_i (gains 1, no tuning); *tuned* the gains the search takes (they stay 0 unless the grid minimum beats the baseline by {} paired standard errors on the validation split); *grid_min* the grid minimum's gains, taken or not; *uniform* those gains split equally; *permuted* predicted θ shuffled across the test cases; *oracle* the simulator's true per-case θ (uniform, permuted and oracle use the safe-gap grid minimum). The weights use θ in raw units (per m/s of each SV's longitudinal speed, in units of y), one unit for all three SVs, so eq. 41's normalisation w_i = |θ_i| / Σ|θ_k| compares like with like; it keeps the size of the effects relative to each other and drops their sign. p: two-sided paired sign test against the baseline on the per-case mean position deviation; *vs uniform*: the same against the uniform arm, i.e. what the weights' causal content adds beyond the extra eq. 41 terms themselves. {PAPER_NOTE}",
         cautraj_pipeline::ArmSettings::default().grid.min_improvement_se
     ));
     let o = |x: Option<f64>| x.map_or("–".to_string(), |p| format!("{p:.2e}"));
@@ -114,8 +114,41 @@ pub fn report_section(r: &mut Report, dir: &Path, runs: &[ArmsRun]) -> Result<()
             }
             v
         };
+        for (pooled, values, what) in [
+            (
+                false,
+                &run.pos_dev_mean,
+                "one value per test case (its mean)",
+            ),
+            (
+                true,
+                &run.pos_dev_samples,
+                "every sample of every test case pooled",
+            ),
+        ] {
+            arm_boxes(r, run, baseline, &infos, values, pooled, what)?;
+        }
+    }
+    let json = serde_json::to_vec_pretty(runs)?;
+    cautraj_ingest::output::write_atomic(&dir.join("planning_arms.json"), |f| {
+        std::io::Write::write_all(f, &json).map_err(|e| e.to_string())
+    })?;
+    Ok(())
+}
+
+/// One box per arm, one sample per information setting.
+fn arm_boxes(
+    r: &mut Report,
+    run: &ArmsRun,
+    baseline: &str,
+    infos: &[String],
+    values: &[Vec<f64>],
+    pooled: bool,
+    what: &str,
+) -> Result<()> {
+    {
         let mut groups: Vec<BoxGroup> = Vec::new();
-        for (a, dev) in run.rows.iter().zip(&run.pos_dev_mean) {
+        for (a, dev) in run.rows.iter().zip(values) {
             let label = match &a.target {
                 Some(t) if a.arm == "tuned" || a.arm == "grid_min" => format!("{} {t}", a.arm),
                 _ => a.arm.clone(),
@@ -137,26 +170,31 @@ pub fn report_section(r: &mut Report, dir: &Path, runs: &[ArmsRun]) -> Result<()
         let series: Vec<&str> = infos.iter().map(String::as_str).collect();
         let svg = figures::box_plot(
             &format!(
-                "Per-case mean position deviation by arm ({}, {baseline} baseline)",
-                run.behaviour
+                "Position deviation by arm ({}, {baseline} baseline{})",
+                run.behaviour,
+                if pooled {
+                    ", pooled samples"
+                } else {
+                    ", per case"
+                }
             ),
-            "mean position deviation (m)",
+            "position deviation from the human (m)",
             &groups,
             &series,
         )
         .map_err(|e| anyhow::anyhow!("{e}"))?;
         r.figure(
-            &format!("arms_{}_{baseline}.svg", run.behaviour),
+            &format!(
+                "arms_{}_{baseline}{}.svg",
+                run.behaviour,
+                if pooled { "_pooled" } else { "" }
+            ),
             format!(
-                "Fig. 12-style comparison of the arms ({} drivers, {baseline} baseline): one value per test case, per information setting",
+                "Fig. 12-style comparison of the arms ({} drivers, {baseline} baseline): {what}, per information setting",
                 run.behaviour
             ),
             svg,
         );
     }
-    let json = serde_json::to_vec_pretty(runs)?;
-    cautraj_ingest::output::write_atomic(&dir.join("planning_arms.json"), |f| {
-        std::io::Write::write_all(f, &json).map_err(|e| e.to_string())
-    })?;
     Ok(())
 }
