@@ -983,6 +983,9 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
                 || self.allowed.is_empty()
             {
                 self.nodes[w.node] = leaf;
+                if let Some(h) = w.hist {
+                    self.pool.push(h);
+                }
                 continue;
             }
             let k = self.k;
@@ -1032,16 +1035,19 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
             let (nl, nr) = (mid - w.lo, w.hi - mid);
             let (mut hl, mut hr) = (None, None);
             let (mut sl, mut sr) = (None, None);
+            // whether a child will be split (otherwise it becomes a leaf as soon as it is
+            // popped, and needs neither histogram nor sorted keys)
+            let min_split = self.params.min_split.max(2 * self.params.min_leaf);
+            let splittable = |c: usize| c >= min_split && w.depth + 1 < self.params.max_depth;
             if let Some(keys) = &sorted {
-                let min_split = self.params.min_split.max(2 * self.params.min_leaf);
-                let splittable = |c: usize| c >= min_split && w.depth + 1 < self.params.max_depth;
                 let (a, b) = self.split_keys(keys, w.lo, mid, w.hi, splittable(nl), splittable(nr));
                 sl = a;
                 sr = b;
             }
             // subtraction pays when building the larger child directly would cost more than
-            // one pass over the histogram
-            let worth = nl.max(nr) >= SMALL_NODE
+            // one pass over the histogram, and when a child will use its histogram
+            let worth = (splittable(nl) || splittable(nr))
+                && nl.max(nr) >= SMALL_NODE
                 // (cells counted with a count channel whether or not the histogram has one:
                 // which children are built directly decides the rounding of their sums)
                 && 2 * nl.max(nr) * self.allowed.len() >= self.total_bins * (self.k + 1);
@@ -1094,7 +1100,6 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
         }
     }
 
-    /// A zeroed histogram buffer, reused from finished nodes when possible.
     /// What a node's split search scans: its histogram over `cands` (kept from the parent's
     /// subtraction when given; built for nodes of at least `SMALL_NODE` rows), else its
     /// sorted keys (kept when given).
@@ -1116,6 +1121,7 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
         (hist, sorted)
     }
 
+    /// A zeroed histogram buffer, reused from finished nodes when possible.
     fn take_buf(&mut self) -> Vec<f64> {
         let width = self.total_bins * self.stride;
         match self.pool.pop().filter(|v| v.len() == width) {
