@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::binning::{BinMapper, MAX_BINS};
 use crate::rng::SplitMix64;
-use crate::tree::{GrowOptions, NodeStats, SplitRule, Tree, TreeParams, grow_tree};
+use crate::tree::{GrowOptions, NodeStats, SplitRule, Tree, TreeParams, grow_tree_parallel};
 
 /// Early stopping on a held-out validation split of the training rows.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -335,7 +335,7 @@ impl GradientBoosting {
                 min_child_weight: p.min_child_weight,
                 learning_rate: p.learning_rate,
             };
-            let tree = grow_tree(
+            let tree = grow_tree_parallel(
                 &mapper,
                 &data,
                 &rule,

@@ -30,6 +30,9 @@ use crate::rng::SplitMix64;
 const SMALL_NODE: usize = 128;
 /// Histogram builds with at least this many (sample, feature) pairs run on rayon.
 const PAR_WORK: usize = 1 << 15;
+/// Sibling subtrees are grown in parallel (by [`grow_tree_parallel`]) when both children
+/// have at least this many (sample, feature) pairs.
+const PAR_SUBTREE: usize = 1 << 13;
 thread_local! {
     /// Histogram buffers left over by the thread's previous tree (all of one width).
     static HIST_POOL: std::cell::RefCell<Vec<Vec<f64>>> = const { std::cell::RefCell::new(Vec::new()) };
@@ -451,7 +454,10 @@ struct Work {
     sorted: Option<Vec<u64>>,
 }
 
-struct Builder<'a, R: SplitRule + ?Sized> {
+/// The state of growing one tree, or one subtree of it: `samples` and `labels` are the
+/// rows (and their statistics, `k` per row) from position `base` on, so that positions are
+/// the same in a subtree's builder as in the whole tree's.
+struct Builder<'a, 'b, R: SplitRule + ?Sized> {
     data: &'a BinnedMatrix,
     rule: &'a R,
     params: &'a TreeParams,
@@ -463,8 +469,9 @@ struct Builder<'a, R: SplitRule + ?Sized> {
     offsets: Vec<usize>,
     total_bins: usize,
     allowed: Vec<usize>,
-    samples: Vec<u32>,
-    labels: Vec<f64>,
+    base: usize,
+    samples: &'b mut [u32],
+    labels: &'b mut [f64],
     nodes: Vec<BNode>,
     scratch_s: Vec<u32>,
     scratch_l: Vec<f64>,
@@ -629,12 +636,54 @@ pub fn grow_tree<R: SplitRule + ?Sized>(
     opts: &GrowOptions<'_>,
     rng: &mut SplitMix64,
 ) -> Tree {
-    let mut b = Builder::new(data, rule, samples, params, opts);
-    b.pool = HIST_POOL.with(|p| std::mem::take(&mut *p.borrow_mut()));
+    grow_tree_with(mapper, data, rule, samples, params, opts, rng, false)
+}
+
+/// [`grow_tree`] with the two subtrees of large nodes grown in parallel on rayon: the same
+/// tree bit for bit, whatever the thread count. Subtrees are grown in parallel only when no
+/// node draws features (`mtry` unset or at least the allowed features), since the draws
+/// come from one `rng` in node order. For callers that grow one tree at a time (boosting);
+/// forests already keep the threads busy with whole trees.
+pub fn grow_tree_parallel<R: SplitRule + ?Sized>(
+    mapper: &BinMapper,
+    data: &BinnedMatrix,
+    rule: &R,
+    samples: &[u32],
+    params: &TreeParams,
+    opts: &GrowOptions<'_>,
+    rng: &mut SplitMix64,
+) -> Tree {
+    grow_tree_with(mapper, data, rule, samples, params, opts, rng, true)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn grow_tree_with<R: SplitRule + ?Sized>(
+    mapper: &BinMapper,
+    data: &BinnedMatrix,
+    rule: &R,
+    samples: &[u32],
+    params: &TreeParams,
+    opts: &GrowOptions<'_>,
+    rng: &mut SplitMix64,
+    parallel: bool,
+) -> Tree {
     let n = samples.len();
-    let splittable = n > 0 && (rule.relabel_per_node() || rule.relabel(&b.samples, &mut b.labels));
+    let mut rows = samples.to_vec();
+    let mut labels = vec![0.0; n * rule.n_stats()];
+    let mut b = Builder::new(data, rule, &mut rows, &mut labels, params, opts);
+    b.pool = HIST_POOL.with(|p| std::mem::take(&mut *p.borrow_mut()));
+    let splittable = n > 0 && (rule.relabel_per_node() || rule.relabel(b.samples, b.labels));
     if splittable {
-        b.grow(rng);
+        let draws = params.mtry.is_some_and(|m| m < b.allowed.len());
+        let root = Work {
+            node: 0,
+            lo: 0,
+            hi: n,
+            depth: 0,
+            hist: None,
+            sorted: None,
+        };
+        b.grow(root, rng, parallel && !draws);
     } else {
         b.nodes[0] = BNode::Leaf { lo: 0, hi: n };
     }
@@ -676,9 +725,16 @@ pub fn grow_trees<R: SplitRule + ?Sized>(
             .map(|p| grow_tree(mapper, data, rule, samples, p, opts, &mut rng.clone()))
             .collect();
     }
-    let mut bs: Vec<Builder<'_, R>> = params
+    let k = rule.n_stats();
+    let mut rows: Vec<Vec<u32>> = params.iter().map(|_| samples.to_vec()).collect();
+    let mut labels: Vec<Vec<f64>> = params
         .iter()
-        .map(|p| Builder::new(data, rule, samples, p, opts))
+        .map(|_| vec![0.0; samples.len() * k])
+        .collect();
+    let mut bs: Vec<Builder<'_, '_, R>> = params
+        .iter()
+        .zip(rows.iter_mut().zip(labels.iter_mut()))
+        .map(|(p, (s, l))| Builder::new(data, rule, s, l, p, opts))
         .collect();
     bs[0].pool = HIST_POOL.with(|p| std::mem::take(&mut *p.borrow_mut()));
     grow_shared(&mut bs);
@@ -703,7 +759,7 @@ struct SharedWork {
 /// each tree's `samples` are partitioned exactly as its own `grow` partitions them, so every
 /// builder ends in the state its own `grow` leaves. Labels are recomputed at every node
 /// (per-node relabeling), so only the node's leader holds them.
-fn grow_shared<R: SplitRule + ?Sized>(bs: &mut [Builder<'_, R>]) {
+fn grow_shared<R: SplitRule + ?Sized>(bs: &mut [Builder<'_, '_, R>]) {
     let k = bs[0].k;
     let mut stack = vec![SharedWork {
         members: (0..bs.len()).map(|t| (t, 0)).collect(),
@@ -874,11 +930,12 @@ fn min_child(params: &TreeParams, n: usize) -> usize {
         .max(1)
 }
 
-impl<'a, R: SplitRule + ?Sized> Builder<'a, R> {
+impl<'a, 'b, R: SplitRule + ?Sized> Builder<'a, 'b, R> {
     fn new(
         data: &'a BinnedMatrix,
         rule: &'a R,
-        samples: &[u32],
+        samples: &'b mut [u32],
+        labels: &'b mut [f64],
         params: &'a TreeParams,
         opts: &GrowOptions<'_>,
     ) -> Self {
@@ -903,8 +960,9 @@ impl<'a, R: SplitRule + ?Sized> Builder<'a, R> {
             offsets,
             total_bins: total,
             allowed,
-            samples: samples.to_vec(),
-            labels: vec![0.0; samples.len() * k],
+            base: 0,
+            samples,
+            labels,
             nodes: vec![BNode::Pending],
             scratch_s: Vec::new(),
             scratch_l: Vec::new(),
@@ -961,18 +1019,17 @@ impl<'a, R: SplitRule + ?Sized> Builder<'a, R> {
     }
 }
 
-impl<R: SplitRule + ?Sized> Builder<'_, R> {
-    fn grow(&mut self, rng: &mut SplitMix64) {
+impl<'a, R: SplitRule + ?Sized> Builder<'a, '_, R> {
+    /// Grows the subtree of `root` depth first, left first. With `parallel` (only when no
+    /// node draws features, so `rng` is not used), the two subtrees of a node whose children
+    /// are both large are grown by two builders on rayon and their nodes appended to this
+    /// one's; a subtree's nodes do not depend on where they are grown, and `finish` numbers
+    /// the tree's nodes and leaves from the structure alone.
+    fn grow(&mut self, root: Work, rng: &mut SplitMix64, parallel: bool) {
         let subtraction = !self.rule.relabel_per_node()
             && self.params.mtry.is_none_or(|m| m >= self.allowed.len());
-        let mut stack = vec![Work {
-            node: 0,
-            lo: 0,
-            hi: self.samples.len(),
-            depth: 0,
-            hist: None,
-            sorted: None,
-        }];
+        let parallel = parallel && rayon::current_num_threads() > 1;
+        let mut stack = vec![root];
         let mut parent_sums = vec![0.0; self.k];
         let (mut scratch1, mut scratch2) = (ScanScratch::<1>::new(), ScanScratch::<2>::new());
         while let Some(w) = stack.pop() {
@@ -991,8 +1048,8 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
             let k = self.k;
             if self.rule.relabel_per_node()
                 && !self.rule.relabel(
-                    &self.samples[w.lo..w.hi],
-                    &mut self.labels[w.lo * k..w.hi * k],
+                    &self.samples[w.lo - self.base..w.hi - self.base],
+                    &mut self.labels[(w.lo - self.base) * k..(w.hi - self.base) * k],
                 )
             {
                 self.nodes[w.node] = leaf;
@@ -1006,7 +1063,10 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
                 }
                 _ => self.allowed.clone(),
             };
-            sum_stats(&self.labels[w.lo * k..w.hi * k], &mut parent_sums);
+            sum_stats(
+                &self.labels[(w.lo - self.base) * k..(w.hi - self.base) * k],
+                &mut parent_sums,
+            );
             let min_child = min_child(self.params, n);
             let (mut hist, sorted) = self.scan_input(w.lo, w.hi, &cands, w.hist, w.sorted);
             let pt = self.rule.parent_term(NodeStats {
@@ -1081,23 +1141,109 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
                 left,
                 right: left + 1,
             };
-            stack.push(Work {
-                node: left + 1,
-                lo: mid,
-                hi: w.hi,
-                depth: w.depth + 1,
-                hist: hr,
-                sorted: sr,
-            });
-            stack.push(Work {
+            let lw = Work {
                 node: left,
                 lo: w.lo,
                 hi: mid,
                 depth: w.depth + 1,
                 hist: hl,
                 sorted: sl,
-            });
+            };
+            let rw = Work {
+                node: left + 1,
+                lo: mid,
+                hi: w.hi,
+                depth: w.depth + 1,
+                hist: hr,
+                sorted: sr,
+            };
+            let big = |c: usize| splittable(c) && c * self.allowed.len() >= PAR_SUBTREE;
+            if parallel && big(nl) && big(nr) {
+                self.grow_pair(lw, rw, rng);
+            } else {
+                stack.push(rw);
+                stack.push(lw);
+            }
         }
+    }
+
+    /// Grows the subtrees of two sibling nodes (`left` ends where `right` begins) in
+    /// parallel, each by a builder of its own, and appends their nodes to this builder's.
+    fn grow_pair(&mut self, left: Work, right: Work, rng: &SplitMix64) {
+        debug_assert_eq!(left.hi, right.lo);
+        let (k, base) = (self.k, self.base);
+        let (n_left, n) = (left.hi - left.lo, right.hi - left.lo);
+        let (ln, rn) = (left.node, right.node);
+        let samples = std::mem::take(&mut self.samples);
+        let labels = std::mem::take(&mut self.labels);
+        let mut pool = std::mem::take(&mut self.pool);
+        let right_pool = pool.split_off(pool.len() / 2);
+        let (lnodes, rnodes) = {
+            let at = left.lo - base;
+            let (ls, rs) = samples[at..at + n].split_at_mut(n_left);
+            let (ll, rl) = labels[at * k..(at + n) * k].split_at_mut(n_left * k);
+            let mut lb = self.sub_builder(left.lo, ls, ll, pool);
+            let mut rb = self.sub_builder(right.lo, rs, rl, right_pool);
+            // each subtree's root is node 0 of its builder
+            let (lw, rw) = (Work { node: 0, ..left }, Work { node: 0, ..right });
+            rayon::join(
+                || lb.grow(lw, &mut rng.clone(), true),
+                || rb.grow(rw, &mut rng.clone(), true),
+            );
+            lb.pool.append(&mut rb.pool);
+            self.pool = std::mem::take(&mut lb.pool);
+            (lb.nodes, rb.nodes)
+        };
+        self.samples = samples;
+        self.labels = labels;
+        self.append_subtree(ln, lnodes);
+        self.append_subtree(rn, rnodes);
+    }
+
+    /// A builder for the subtree whose rows start at position `base`, with this builder's
+    /// settings.
+    fn sub_builder<'s>(
+        &self,
+        base: usize,
+        samples: &'s mut [u32],
+        labels: &'s mut [f64],
+        pool: Vec<Vec<f64>>,
+    ) -> Builder<'a, 's, R> {
+        Builder {
+            data: self.data,
+            rule: self.rule,
+            params: self.params,
+            k: self.k,
+            stride: self.stride,
+            count_at: self.count_at,
+            offsets: self.offsets.clone(),
+            total_bins: self.total_bins,
+            allowed: self.allowed.clone(),
+            base,
+            samples,
+            labels,
+            nodes: vec![BNode::Pending],
+            scratch_s: Vec::new(),
+            scratch_l: Vec::new(),
+            newpos: Vec::new(),
+            pool,
+        }
+    }
+
+    /// Puts a subtree grown by another builder (its root at index 0) in place of the
+    /// pending node `at`.
+    fn append_subtree(&mut self, at: usize, mut sub: Vec<BNode>) {
+        let off = self.nodes.len() - 1; // sub[0] goes to `at`, sub[i] to `off + i`
+        let map = |i: usize| if i == 0 { at } else { off + i };
+        for node in &mut sub {
+            if let BNode::Split { left, right, .. } = node {
+                *left = map(*left);
+                *right = map(*right);
+            }
+        }
+        let mut sub = sub.into_iter();
+        self.nodes[at] = sub.next().expect("a subtree has a root");
+        self.nodes.extend(sub);
     }
 
     /// What a node's split search scans: its histogram over `cands` (kept from the parent's
@@ -1140,6 +1286,7 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
     /// rayon (disjoint histogram sections).
     fn build_hist(&self, lo: usize, hi: usize, feats: &[usize], mut hist: Vec<f64>) -> Vec<f64> {
         let stride = self.stride;
+        let (lo, hi) = (lo - self.base, hi - self.base);
         let samples = &self.samples[lo..hi];
         let labels = &self.labels[lo * self.k..hi * self.k];
         if feats.len() >= 2
@@ -1350,9 +1497,9 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
         for &f in &self.allowed {
             let col = self.data.column(f);
             let start = keys.len();
-            keys.extend(
-                (lo..hi).map(|pos| (u64::from(col[self.samples[pos] as usize]) << 32) | pos as u64),
-            );
+            keys.extend((lo..hi).map(|pos| {
+                (u64::from(col[self.samples[pos - self.base] as usize]) << 32) | pos as u64
+            }));
             keys[start..].sort_unstable();
         }
         keys
@@ -1417,7 +1564,8 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
         let mut best = None;
         for (i, &key) in keys.iter().enumerate() {
             let (bin, pos) = ((key >> 32) as u8, (key & 0xFFFF_FFFF) as usize);
-            for (l, v) in left.iter_mut().zip(&self.labels[pos * k..pos * k + k]) {
+            let at = pos - self.base;
+            for (l, v) in left.iter_mut().zip(&self.labels[at * k..at * k + k]) {
                 *l += v;
             }
             let nl = i + 1;
@@ -1512,8 +1660,9 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
             self.scratch_l.resize(n * K, 0.0);
         }
         self.newpos.clear();
-        let samples = &mut self.samples[lo..hi];
-        let (labels, _) = self.labels[lo * K..hi * K].as_chunks_mut::<K>();
+        let at = lo - self.base;
+        let samples = &mut self.samples[at..at + n];
+        let (labels, _) = self.labels[at * K..(at + n) * K].as_chunks_mut::<K>();
         let (right_l, _) = self.scratch_l[..n * K].as_chunks_mut::<K>();
         let right_s = &mut self.scratch_s[..n];
         let mut w = 0usize;
@@ -1567,14 +1716,15 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
         self.newpos.clear();
         let mut w = lo;
         let mut r = 0usize;
+        let b0 = self.base;
         for pos in lo..hi {
-            let s = self.samples[pos];
+            let s = self.samples[pos - b0];
             let left = col[s as usize] <= bin;
-            self.samples[w] = s;
+            self.samples[w - b0] = s;
             self.scratch_s[r] = s;
             for c in 0..k {
-                let v = self.labels[pos * k + c];
-                self.labels[w * k + c] = v;
+                let v = self.labels[(pos - b0) * k + c];
+                self.labels[(w - b0) * k + c] = v;
                 self.scratch_l[r * k + c] = v;
             }
             if track {
@@ -1589,8 +1739,8 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
                 *np = (*np & !RIGHT) + w as u32;
             }
         }
-        self.samples[w..hi].copy_from_slice(&self.scratch_s[..r]);
-        self.labels[w * k..hi * k].copy_from_slice(&self.scratch_l[..r * k]);
+        self.samples[w - b0..hi - b0].copy_from_slice(&self.scratch_s[..r]);
+        self.labels[(w - b0) * k..(hi - b0) * k].copy_from_slice(&self.scratch_l[..r * k]);
         w
     }
 
@@ -1605,7 +1755,7 @@ impl<R: SplitRule + ?Sized> Builder<'_, R> {
                         range[i] = (*lo, *hi);
                     }
                 }
-                &self.samples
+                self.samples
             }
             Some(est) => {
                 // the build leaf of a row depends on its bins only: walk the tree once per
@@ -2182,6 +2332,82 @@ mod tests {
         );
         for l in 0..t2.n_leaves() {
             assert!(t2.leaf_count(l) >= 10);
+        }
+    }
+
+    /// `grow_tree_parallel` grows exactly the tree `grow_tree` grows, on 1 to 3 threads:
+    /// with histogram subtraction and per-node relabeling, honesty, a feature subset,
+    /// duplicated samples, weights, deep and shallow trees; with feature draws it grows
+    /// serially and still agrees.
+    #[test]
+    fn parallel_growth_equals_serial_growth() {
+        for seed in 0..8u64 {
+            let mut rng = SplitMix64::new(seed);
+            // large enough for subtrees in parallel (at least PAR_SUBTREE pairs per child)
+            let (n, p) = (3000 + 500 * seed as usize, 8 + seed as usize % 3);
+            let x: Vec<f64> = (0..n * p)
+                .map(|_| (rng.next_f64() * 300.0).floor())
+                .collect();
+            let y: Vec<f64> = (0..n)
+                .map(|i| (x[p * i] / 40.0).sin() + x[p * i + 1] / 300.0 + 0.3 * rng.normal())
+                .collect();
+            let w: Vec<f64> = (0..n).map(|_| 0.5 + rng.next_f64()).collect();
+            let m = Mat::from_row_major(n, p, x).unwrap();
+            let mapper = BinMapper::fit(m.as_ref(), 255).unwrap();
+            let data = mapper.transform(m.as_ref()).unwrap();
+            let samples: Vec<u32> = if seed % 2 == 0 {
+                (0..n as u32).filter(|i| i % 4 != 0).collect()
+            } else {
+                (0..n).map(|_| rng.below(n) as u32).collect()
+            };
+            let est: Vec<u32> = (0..n as u32).filter(|i| i % 4 == 0).collect();
+            let features = [0usize, 1, 4, 5, 6, 7];
+            let opts = GrowOptions {
+                features: (seed % 4 == 3).then_some(&features[..]),
+                estimation: (seed % 3 == 1).then_some(est.as_slice()),
+                keep_leaf_samples: true,
+            };
+            let params = TreeParams {
+                max_depth: if seed % 2 == 0 { 5 } else { 30 },
+                min_leaf: 1 + seed as usize % 3,
+                mtry: (seed == 5).then_some(4),
+                ..TreeParams::default()
+            };
+            let base = RegressionRule {
+                y: &y,
+                weights: (seed % 2 == 1).then_some(w.as_slice()),
+            };
+            let per_node = PerNode(base.clone());
+            let rules: [&dyn SplitRule; 2] = [&base, &per_node];
+            for rule in rules {
+                let grow = |parallel: bool| {
+                    let f = if parallel {
+                        grow_tree_parallel
+                    } else {
+                        grow_tree
+                    };
+                    f(
+                        &mapper,
+                        &data,
+                        rule,
+                        &samples,
+                        &params,
+                        &opts,
+                        &mut SplitMix64::new(seed),
+                    )
+                };
+                let serial = grow(false);
+                for threads in 1..=3 {
+                    let pool = rayon::ThreadPoolBuilder::new()
+                        .num_threads(threads)
+                        .build()
+                        .unwrap();
+                    assert!(
+                        pool.install(|| grow(true)) == serial,
+                        "seed {seed}, {threads} threads"
+                    );
+                }
+            }
         }
     }
 }
