@@ -10,6 +10,7 @@ use cautraj_core::{FitError, MatRef, Predict, Regressor};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::awake::Awake;
 use crate::binning::{BinMapper, MAX_BINS};
 use crate::rng::SplitMix64;
 use crate::tree::{GrowOptions, NodeStats, SplitRule, Tree, TreeParams, grow_tree_parallel};
@@ -255,7 +256,15 @@ impl GbmParams {
 }
 
 impl GradientBoosting {
-    fn fit_impl(&self, x: MatRef<'_>, y: &[f64], w: Option<&[f64]>) -> Result<GbmModel, FitError> {
+    /// The fit; `awake` keeps the pool's threads ready for the short parallel sections of
+    /// growing each tree.
+    fn fit_impl(
+        &self,
+        x: MatRef<'_>,
+        y: &[f64],
+        w: Option<&[f64]>,
+        awake: &Awake<'_, '_>,
+    ) -> Result<GbmModel, FitError> {
         let p = &self.params;
         p.validate()?;
         crate::check_training(x, y, w)?;
@@ -300,6 +309,7 @@ impl GradientBoosting {
         let mut valid_loss = Vec::new();
         let mut best = (f64::INFINITY, 0usize);
         for m in 0..p.n_trees {
+            awake.keep();
             let mut rng = SplitMix64::stream(p.seed, m as u64);
             for &i in &rows {
                 let i = i as usize;
@@ -394,7 +404,7 @@ impl GradientBoosting {
 impl Regressor for GradientBoosting {
     type Model = GbmModel;
     fn fit(&self, x: MatRef<'_>, y: &[f64]) -> Result<GbmModel, FitError> {
-        self.fit_impl(x, y, None)
+        crate::awake::with_pool_awake(|awake| self.fit_impl(x, y, None, awake))
     }
     fn fit_weighted(
         &self,
@@ -402,6 +412,6 @@ impl Regressor for GradientBoosting {
         y: &[f64],
         weights: &[f64],
     ) -> Result<GbmModel, FitError> {
-        self.fit_impl(x, y, Some(weights))
+        crate::awake::with_pool_awake(|awake| self.fit_impl(x, y, Some(weights), awake))
     }
 }

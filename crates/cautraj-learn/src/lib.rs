@@ -47,6 +47,7 @@
 //! variables, or panic / return NaN on bad input (non-finite input is a
 //! [`FitError::NonFinite`]).
 
+mod awake;
 pub mod binning;
 pub mod config;
 pub mod crossfit;
