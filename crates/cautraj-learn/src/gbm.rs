@@ -15,6 +15,9 @@ use crate::binning::{BinMapper, MAX_BINS};
 use crate::rng::SplitMix64;
 use crate::tree::{GrowOptions, NodeStats, SplitRule, Tree, TreeParams, grow_tree_parallel};
 
+/// Rows per parallel chunk of the gradient update.
+const GRAD_CHUNK: usize = 2048;
+
 /// Early stopping on a held-out validation split of the training rows.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -293,7 +296,8 @@ impl GradientBoosting {
         let base = if sw > 0.0 { swy / sw } else { 0.0 };
         let mut pred = vec![base; n];
         let mut g = vec![0.0; n];
-        let mut h = vec![0.0; n];
+        // the hessians of squared loss are the weights, the same in every round
+        let h: Vec<f64> = (0..n).map(wt).collect();
         let nf = x.ncols();
         let all_features: Vec<usize> = (0..nf).collect();
         let tree_params = TreeParams {
@@ -311,11 +315,15 @@ impl GradientBoosting {
         for m in 0..p.n_trees {
             awake.keep();
             let mut rng = SplitMix64::stream(p.seed, m as u64);
-            for &i in &rows {
-                let i = i as usize;
-                g[i] = wt(i) * (pred[i] - y[i]);
-                h[i] = wt(i);
-            }
+            // the gradients of all rows (only those of the tree's samples are read)
+            g.par_chunks_mut(GRAD_CHUNK)
+                .enumerate()
+                .for_each(|(c, gc)| {
+                    for (j, gi) in gc.iter_mut().enumerate() {
+                        let i = c * GRAD_CHUNK + j;
+                        *gi = wt(i) * (pred[i] - y[i]);
+                    }
+                });
             let sample: Vec<u32> = if p.subsample < 1.0 {
                 let k = ((p.subsample * rows.len() as f64).round() as usize).max(1);
                 // the drawn rows in increasing order (what sorting them gives, in O(n))
@@ -359,17 +367,20 @@ impl GradientBoosting {
                 &mut rng,
             );
             // the rows the tree was grown on already sit in their leaves (the engine's
-            // partition is the routing rule); only the others walk down the tree
+            // partition is the routing rule); only the others, if any, walk down the tree
             let vals = tree.leaf_values();
+            let others = sample.len() < n;
             for (l, &v) in vals.iter().enumerate() {
                 for &s in tree.leaf_samples(l) {
                     pred[s as usize] += v;
-                    mark[s as usize] = true;
+                    mark[s as usize] = others;
                 }
             }
-            for (i, (pi, seen)) in pred.iter_mut().zip(&mut mark).enumerate() {
-                if !std::mem::take(seen) {
-                    *pi += vals[tree.leaf_of_binned(&data, i)];
+            if others {
+                for (i, (pi, seen)) in pred.iter_mut().zip(&mut mark).enumerate() {
+                    if !std::mem::take(seen) {
+                        *pi += vals[tree.leaf_of_binned(&data, i)];
+                    }
                 }
             }
             trees.push(tree.without_leaf_samples());
