@@ -33,6 +33,12 @@ const PAR_WORK: usize = 1 << 15;
 /// Sibling subtrees are grown in parallel (by [`grow_tree_parallel`]) when both children
 /// have at least this many (sample, feature) pairs.
 const PAR_SUBTREE: usize = 1 << 13;
+/// Leaf values are computed on rayon (by [`grow_tree_parallel`]) for trees of at least this
+/// many populating samples.
+const PAR_LEAVES: usize = 4096;
+/// Nodes of at least this many samples are partitioned in two halves on rayon (by
+/// [`grow_tree_parallel`]).
+const PAR_PARTITION: usize = 4096;
 thread_local! {
     /// Histogram buffers left over by the thread's previous tree (all of one width).
     static HIST_POOL: std::cell::RefCell<Vec<Vec<f64>>> = const { std::cell::RefCell::new(Vec::new()) };
@@ -534,6 +540,32 @@ fn add_cell(cell: &mut [f64], labels: &[f64]) {
     }
 }
 
+/// Stable partition of one run of entries by `col[sample] <= bin`, as
+/// [`Builder::partition`] does it: the left entries are compacted in place, the right ones
+/// written to `right_s` / `right_l`; returns how many went left and right.
+fn split_run<const K: usize>(
+    col: &[u8],
+    bin: u8,
+    samples: &mut [u32],
+    labels: &mut [[f64; K]],
+    right_s: &mut [u32],
+    right_l: &mut [[f64; K]],
+) -> (usize, usize) {
+    let (mut w, mut r) = (0usize, 0usize);
+    for pos in 0..samples.len() {
+        let s = samples[pos];
+        let v = labels[pos];
+        let left = col[s as usize] <= bin;
+        samples[w] = s;
+        labels[w] = v;
+        right_s[r] = s;
+        right_l[r] = v;
+        w += usize::from(left);
+        r += usize::from(!left);
+    }
+    (w, r)
+}
+
 /// The build leaf (node index) reached by a row whose bin in feature `f` is `bin_of(f)`.
 fn build_leaf(nodes: &[BNode], bin_of: impl Fn(usize) -> u8) -> usize {
     let mut i = 0;
@@ -692,7 +724,7 @@ fn grow_tree_with<R: SplitRule + ?Sized>(
     let mut pool = std::mem::take(&mut b.pool);
     pool.truncate(8);
     HIST_POOL.with(|p| *p.borrow_mut() = pool);
-    b.finish(mapper, opts)
+    b.finish(mapper, opts, parallel)
 }
 
 /// Grows one tree per entry of `params` on the same `samples`, each exactly (bit for bit)
@@ -741,7 +773,9 @@ pub fn grow_trees<R: SplitRule + ?Sized>(
     let mut pool = std::mem::take(&mut bs[0].pool);
     pool.truncate(8);
     HIST_POOL.with(|p| *p.borrow_mut() = pool);
-    bs.into_iter().map(|b| b.finish(mapper, opts)).collect()
+    bs.into_iter()
+        .map(|b| b.finish(mapper, opts, false))
+        .collect()
 }
 
 /// A node reached by several trees with the same samples in the same order.
@@ -1091,7 +1125,15 @@ impl<'a, R: SplitRule + ?Sized> Builder<'a, '_, R> {
                 }
                 continue;
             };
-            let mid = self.partition(w.lo, w.hi, best.feature, best.bin, sorted.is_some());
+            let mid = if parallel && sorted.is_none() && n >= PAR_PARTITION {
+                match self.k {
+                    2 => self.partition_par::<2>(w.lo, w.hi, best.feature, best.bin),
+                    1 => self.partition_par::<1>(w.lo, w.hi, best.feature, best.bin),
+                    _ => self.partition(w.lo, w.hi, best.feature, best.bin, false),
+                }
+            } else {
+                self.partition(w.lo, w.hi, best.feature, best.bin, sorted.is_some())
+            };
             let (nl, nr) = (mid - w.lo, w.hi - mid);
             let (mut hl, mut hr) = (None, None);
             let (mut sl, mut sr) = (None, None);
@@ -1641,6 +1683,51 @@ impl<'a, R: SplitRule + ?Sized> Builder<'a, '_, R> {
         }
     }
 
+    /// [`Builder::partition`] without `track`, the two halves of the node on rayon: each
+    /// half is split as [`split_run`] splits it, then the left entries of the second half
+    /// move behind those of the first and the right entries follow from the scratch
+    /// buffers, which is the stable partition of the whole node.
+    fn partition_par<const K: usize>(
+        &mut self,
+        lo: usize,
+        hi: usize,
+        feature: usize,
+        bin: u8,
+    ) -> usize {
+        let col = self.data.column(feature);
+        let n = hi - lo;
+        if self.scratch_s.len() < n {
+            self.scratch_s.resize(n, 0);
+        }
+        if self.scratch_l.len() < n * K {
+            self.scratch_l.resize(n * K, 0.0);
+        }
+        let at = lo - self.base;
+        let samples = &mut self.samples[at..at + n];
+        let (labels, _) = self.labels[at * K..(at + n) * K].as_chunks_mut::<K>();
+        let (right_l, _) = self.scratch_l[..n * K].as_chunks_mut::<K>();
+        let right_s = &mut self.scratch_s[..n];
+        let h = n / 2;
+        let ((wa, ra), (wb, rb)) = {
+            let (sa, sb) = samples.split_at_mut(h);
+            let (la, lb) = labels.split_at_mut(h);
+            let (rsa, rsb) = right_s.split_at_mut(h);
+            let (rla, rlb) = right_l.split_at_mut(h);
+            rayon::join(
+                || split_run(col, bin, sa, la, rsa, rla),
+                || split_run(col, bin, sb, lb, rsb, rlb),
+            )
+        };
+        samples.copy_within(h..h + wb, wa);
+        labels.copy_within(h..h + wb, wa);
+        let w = wa + wb;
+        samples[w..w + ra].copy_from_slice(&right_s[..ra]);
+        samples[w + ra..].copy_from_slice(&right_s[h..h + rb]);
+        labels[w..w + ra].copy_from_slice(&right_l[..ra]);
+        labels[w + ra..].copy_from_slice(&right_l[h..h + rb]);
+        lo + w
+    }
+
     /// [`Builder::partition`] with `K` statistics per sample (moved as one array). The
     /// scratch buffers only grow: every slot is written before it is read.
     fn partition_k<const K: usize>(
@@ -1744,7 +1831,10 @@ impl<'a, R: SplitRule + ?Sized> Builder<'a, '_, R> {
         w
     }
 
-    fn finish(self, mapper: &BinMapper, opts: &GrowOptions<'_>) -> Tree {
+    /// The fitted tree: nodes renumbered from the structure, leaf values and populations.
+    /// With `parallel`, the values of the leaves of a large tree are computed on rayon
+    /// (each by the rule from its own population, as without).
+    fn finish(self, mapper: &BinMapper, opts: &GrowOptions<'_>, parallel: bool) -> Tree {
         // populations of the build leaves: node -> range of `flat`
         let mut range: Vec<(usize, usize)> = vec![(0, 0); self.nodes.len()];
         let routed: Vec<u32>;
@@ -1859,14 +1949,25 @@ impl<'a, R: SplitRule + ?Sized> Builder<'a, '_, R> {
         if opts.keep_leaf_samples {
             tree.leaf_offsets.push(0);
         }
-        for &bi in &leaf_pops {
-            let pop = if bi == usize::MAX {
+        let pop_of = |bi: usize| {
+            if bi == usize::MAX {
                 &empty[..]
             } else {
                 pop(bi)
-            };
-            let v = self.rule.leaf_value(pop);
-            tree.leaf_values.push(if v.is_finite() { v } else { 0.0 });
+            }
+        };
+        let value = |bi: usize| {
+            let v = self.rule.leaf_value(pop_of(bi));
+            if v.is_finite() { v } else { 0.0 }
+        };
+        tree.leaf_values = if parallel && leaf_pops.len() > 1 && flat.len() >= PAR_LEAVES {
+            use rayon::prelude::*;
+            leaf_pops.par_iter().map(|&bi| value(bi)).collect()
+        } else {
+            leaf_pops.iter().map(|&bi| value(bi)).collect()
+        };
+        for &bi in &leaf_pops {
+            let pop = pop_of(bi);
             tree.leaf_counts.push(pop.len() as u32);
             if opts.keep_leaf_samples {
                 tree.leaf_members.extend_from_slice(pop);
