@@ -26,8 +26,9 @@
 //! compares the arm with the baseline case by case (paired sign test on the per-case mean
 //! position deviation).
 
-use cautraj_causal::{Analysis, CausalConfig};
+use cautraj_causal::CausalConfig;
 use cautraj_core::{FeatureTable, InteractionRisk, LaneChange, Planner};
+use cautraj_learn::rng::SplitMix64;
 use cautraj_mpc::{CaseWindow, Information, QuinticPlanner, WindowEnd, case_window_with};
 use cautraj_prior::{
     CausalMpc, GainGrid, GainSearch, PRIOR_TREATMENTS, PriorConfig, RmseTable, SvWeights,
@@ -202,14 +203,9 @@ pub fn oracle_theta(cases: &[LaneChange], truth: &TruthMap) -> Vec<Option<[f64; 
         .collect()
 }
 
-/// The raw-unit CATE columns of `analysis` for the prior, in its `theta_*` naming.
-fn cate_columns(analysis: &Analysis) -> Vec<(String, Vec<f64>)> {
-    analysis.cate_table(true)
-}
-
 /// How an arm sets a test case's weights.
 #[derive(Debug, Clone, Copy)]
-enum Weights {
+enum ArmWeights {
     None,
     Predicted { alpha0: f64, beta0: f64 },
     Permuted { alpha0: f64, beta0: f64 },
@@ -221,7 +217,7 @@ enum Weights {
 struct ArmSpec {
     name: &'static str,
     target: Option<TargetMode>,
-    weights: Weights,
+    weights: ArmWeights,
 }
 
 fn target_name(t: TargetMode) -> &'static str {
@@ -250,23 +246,15 @@ fn mean(v: &[f64]) -> f64 {
     v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
-/// A seeded permutation of `0..n` (Fisher–Yates on a SplitMix64 stream).
+/// A seeded permutation of `0..n` (the project's SplitMix64 stream, Fisher–Yates).
 fn permutation(n: usize, seed: u64) -> Vec<usize> {
     let mut p: Vec<usize> = (0..n).collect();
-    let mut state = seed ^ 0x9E37_79B9_7F4A_7C15;
-    let mut next = || {
-        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    };
-    for i in (1..n).rev() {
-        let j = (next() % (i as u64 + 1)) as usize;
-        p.swap(i, j);
-    }
+    SplitMix64::stream(seed, 0x9E3D).shuffle(&mut p);
     p
 }
+
+/// Fewest cases [`run_arms`] accepts: the DML analysis on the training half needs 40 rows.
+pub const MIN_CASES: usize = 80;
 
 /// The experiment on one data set (see the module documentation). `oracle` is aligned
 /// with `cases` (from [`oracle_theta`]; all `None` for data without truth, which drops the
@@ -297,9 +285,9 @@ pub fn run_arms(
             "test and validation fractions must be in (0, 1) and sum to less than 1".into(),
         ));
     }
-    if n < 40 {
+    if n < MIN_CASES {
         return Err(PipelineError::Config(format!(
-            "the experiment needs at least 40 cases, got {n}"
+            "the experiment needs at least {MIN_CASES} cases, got {n}"
         )));
     }
     let rows = match_rows(cases, table);
@@ -324,7 +312,7 @@ pub fn run_arms(
     observer.start("arms: causal analysis (training split)", None);
     let train_table = table.select_rows(&train.iter().map(|&i| rows[i]).collect::<Vec<_>>());
     let analysis = cautraj_causal::analyse(&train_table, &PRIOR_TREATMENTS, &settings.causal)?;
-    let (prior, rmse) = train_prior(&train_table, &cate_columns(&analysis), &settings.prior)?;
+    let (prior, rmse) = train_prior(&train_table, &analysis.cate_table(true), &settings.prior)?;
     observer.finish();
     let theta_of = |i: usize| -> Result<[f64; 3], PipelineError> {
         let row: Vec<f64> = prior
@@ -395,12 +383,12 @@ pub fn run_arms(
             ArmSpec {
                 name: "baseline",
                 target: None,
-                weights: Weights::None,
+                weights: ArmWeights::None,
             },
             ArmSpec {
                 name: "literal_mapping",
                 target: Some(settings.planner.target),
-                weights: Weights::Predicted {
+                weights: ArmWeights::Predicted {
                     alpha0: 1.0,
                     beta0: 1.0,
                 },
@@ -410,7 +398,7 @@ pub fn run_arms(
             specs.push(ArmSpec {
                 name: "tuned",
                 target: Some(*target),
-                weights: Weights::Predicted {
+                weights: ArmWeights::Predicted {
                     alpha0: s.alpha0,
                     beta0: s.beta0,
                 },
@@ -419,7 +407,7 @@ pub fn run_arms(
             specs.push(ArmSpec {
                 name: "grid_min",
                 target: Some(*target),
-                weights: Weights::Predicted {
+                weights: ArmWeights::Predicted {
                     alpha0: a,
                     beta0: b,
                 },
@@ -429,7 +417,7 @@ pub fn run_arms(
         specs.push(ArmSpec {
             name: "uniform",
             target: Some(settings.planner.target),
-            weights: Weights::Uniform {
+            weights: ArmWeights::Uniform {
                 alpha0: g.0,
                 beta0: g.1,
             },
@@ -437,7 +425,7 @@ pub fn run_arms(
         specs.push(ArmSpec {
             name: "permuted",
             target: Some(settings.planner.target),
-            weights: Weights::Permuted {
+            weights: ArmWeights::Permuted {
                 alpha0: g.0,
                 beta0: g.1,
             },
@@ -446,7 +434,7 @@ pub fn run_arms(
             specs.push(ArmSpec {
                 name: "oracle",
                 target: Some(settings.planner.target),
-                weights: Weights::Oracle {
+                weights: ArmWeights::Oracle {
                     alpha0: g.0,
                     beta0: g.1,
                 },
@@ -455,7 +443,7 @@ pub fn run_arms(
         specs.push(ArmSpec {
             name: "quintic",
             target: None,
-            weights: Weights::Quintic,
+            weights: ArmWeights::Quintic,
         });
         for (target, s) in searched {
             out.searches
@@ -532,11 +520,11 @@ pub fn run_arms(
         for (a, spec) in specs.iter().enumerate() {
             let dev = get(a, |m| m.pos_dev_mean);
             let (alpha0, beta0) = match spec.weights {
-                Weights::Predicted { alpha0, beta0 }
-                | Weights::Permuted { alpha0, beta0 }
-                | Weights::Uniform { alpha0, beta0 }
-                | Weights::Oracle { alpha0, beta0 } => (alpha0, beta0),
-                Weights::None | Weights::Quintic => (0.0, 0.0),
+                ArmWeights::Predicted { alpha0, beta0 }
+                | ArmWeights::Permuted { alpha0, beta0 }
+                | ArmWeights::Uniform { alpha0, beta0 }
+                | ArmWeights::Oracle { alpha0, beta0 } => (alpha0, beta0),
+                ArmWeights::None | ArmWeights::Quintic => (0.0, 0.0),
             };
             let (diff, closer, p) = if a == 0 {
                 (0.0, 0, None)
@@ -633,16 +621,18 @@ fn plan_case(
         .zip(planners)
         .map(|(spec, planner)| {
             let weights = match spec.weights {
-                Weights::None => return baseline.clone(),
-                Weights::Quintic => return quintic.plan(&w.scenario).ok().map(|p| measure(&p)),
-                Weights::Predicted { alpha0, beta0 } => {
+                ArmWeights::None => return baseline.clone(),
+                ArmWeights::Quintic => return quintic.plan(&w.scenario).ok().map(|p| measure(&p)),
+                ArmWeights::Predicted { alpha0, beta0 } => {
                     SvWeights::from_theta(theta[k], alpha0, beta0)
                 }
-                Weights::Permuted { alpha0, beta0 } => {
+                ArmWeights::Permuted { alpha0, beta0 } => {
                     SvWeights::from_theta(theta[perm[k]], alpha0, beta0)
                 }
-                Weights::Uniform { alpha0, beta0 } => SvWeights::uniform(alpha0, beta0),
-                Weights::Oracle { alpha0, beta0 } => SvWeights::from_theta(oracle?, alpha0, beta0),
+                ArmWeights::Uniform { alpha0, beta0 } => SvWeights::uniform(alpha0, beta0),
+                ArmWeights::Oracle { alpha0, beta0 } => {
+                    SvWeights::from_theta(oracle?, alpha0, beta0)
+                }
             };
             if weights.is_zero() {
                 return baseline.clone();
@@ -701,7 +691,7 @@ mod tests {
 
     #[test]
     fn bad_inputs_are_errors_not_panics() {
-        let cases: Vec<LaneChange> = (1..=50)
+        let cases: Vec<LaneChange> = (1..=MIN_CASES as u32)
             .map(|k| {
                 let mut lc = SyntheticCase::default().lane_change(1);
                 lc.id.lcv = k;

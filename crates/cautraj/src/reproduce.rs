@@ -451,7 +451,7 @@ fn run_arms_all(
     let bars = crate::extract::Bars::new(a.quiet);
     let mut runs = Vec::new();
     let Some(truth) = truth else {
-        if ex.lane_changes.len() < 40 {
+        if ex.lane_changes.len() < cautraj_pipeline::experiment::MIN_CASES {
             return Ok(runs);
         }
         let none = vec![None; ex.lane_changes.len()];
@@ -1370,7 +1370,8 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
             "Does causal knowledge make plans more human-like? (arms on held-out cases)",
         );
         r.p(format!(
-            "Not run: the experiment needs at least 40 valid lane changes, the data have {}.",
+            "Not run: the experiment needs at least {} valid lane changes, the data have {}.",
+            cautraj_pipeline::experiment::MIN_CASES,
             ex.lane_changes.len()
         ));
     } else {
