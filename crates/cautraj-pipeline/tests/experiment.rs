@@ -113,8 +113,8 @@ fn arms_on_both_behaviours_over_three_seeds() {
         // the extra eq. 41 terms with the grid minimum's gains bring the plans closer to
         // the human on both behaviours, even with uniform weights, so even where BT has no
         // influence on the driver (leader-only): measured pooled sign p 5e-9 (leader-only)
-        // and 1e-9 (reactive). The negative control of the issue ("no arm beats the baseline
-        // on leader-only drivers") is refuted by this: the gain is not causal content.
+        // and 1e-9 (reactive). The expected negative control (no arm beating the baseline
+        // on leader-only drivers) does not hold: the gain is not causal content.
         assert!(beats(compare("baseline", "uniform")));
         match behaviour {
             DriverBehaviour::Reactive => {
