@@ -1,7 +1,7 @@
 //! The causal-prior experiment's section of the reproduction report: the arms table of
-//! every driver behaviour and information setting, and two box plots per behaviour (per case,
-//! and every sample pooled). The
-//! experiment itself runs in `cautraj_pipeline::experiment`.
+//! every driver behaviour and information setting, and two box plots per behaviour (per
+//! case, and every sample pooled). The experiment itself runs in
+//! `cautraj_pipeline::experiment`.
 
 use std::path::Path;
 
