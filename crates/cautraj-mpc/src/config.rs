@@ -69,7 +69,10 @@ pub struct Limits {
     pub max_decel: f64,
     /// v ≥ min_speed − ε (m/s). Table 4: reverse speed 0.
     pub min_speed: f64,
-    /// v ≤ max_speed + ε (m/s). Not in the paper; 40.
+    /// v ≤ max_speed + ε (m/s). Not in the paper; 70 (252 km/h), above the speeds of
+    /// highway drivers where the speed is not limited. At 40 m/s, the former default, the
+    /// soft bound slowed every faster human: 5 of the reproduction's 1093 cases, starting at
+    /// 40–45 m/s, deviated 2.7–6.6 m on average instead of 0.03–0.17 m.
     pub max_speed: f64,
     /// |φ| ≤ max_yaw + ε (rad). Not in the paper; π/4.
     pub max_yaw: f64,
@@ -83,7 +86,7 @@ impl Default for Limits {
             max_accel: 6.0,
             max_decel: 6.0,
             min_speed: 0.0,
-            max_speed: 40.0,
+            max_speed: 70.0,
             max_yaw: std::f64::consts::FRAC_PI_4,
         }
     }
