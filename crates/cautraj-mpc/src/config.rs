@@ -301,7 +301,7 @@ mod tests {
         c.dt = f64::NAN;
         assert!(c.validate().is_err());
         let mut c = MpcConfig::default();
-        c.limits.min_speed = 50.0;
+        c.limits.min_speed = c.limits.max_speed + 10.0;
         assert!(c.validate().is_err());
         let mut c = MpcConfig::default();
         c.weights.r[1] = -1.0;
