@@ -263,7 +263,8 @@ fn start_above_the_speed_bound_still_plans() {
             },
             ..MpcConfig::default()
         };
-        let v0 = 50.0; // max_speed 40, max decel 6 m/s² cannot get below 40 within 1 s
+        // 10 m/s above the bound: braking at the 6 m/s² limit cannot get below it in 1 s
+        let v0 = cfg.limits.max_speed + 10.0;
         let refs: Vec<State> = (1..=cfg.horizon)
             .map(|t| [v0 * 0.2 * t as f64, 0.0, 30.0, 0.0])
             .collect();
