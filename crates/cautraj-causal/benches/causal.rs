@@ -3,8 +3,8 @@
 //! 10 000 rows, one treatment's full analysis on the benchmark table.
 //! `cargo bench -p cautraj-causal -- --warm-up-time 1 --measurement-time 3`
 //!
-//! The whole eight-treatment analysis is timed by `examples/timing.rs` instead, and the
-//! single-thread cost of each stage by `examples/stage_costs.rs`.
+//! The whole eight-treatment analysis is timed by `benches/timing.rs` instead, and the
+//! single-thread cost of each stage by `benches/stage_costs.rs`.
 
 use cautraj_causal::analysis::NuisanceConfig;
 use cautraj_causal::dml::{RegressorNuisance, Ridge, residualise};

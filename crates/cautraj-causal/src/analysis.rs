@@ -54,7 +54,7 @@ pub enum NuisanceConfig {
 impl Default for NuisanceConfig {
     /// Gradient boosting with settings for small tables: 200 trees of depth 3, η = 0.05,
     /// row subsampling 0.8, leaves of at least 5 rows and 255 bins (64 bins is 3× faster at
-    /// the benchmark size with the same held-out R², `examples/gbm_timing.rs`, but its
+    /// the benchmark size with the same held-out R², `benches/gbm_timing.rs`, but its
     /// benchmark-table coverage was 0.88 vs 0.89 averaged over three seeds and fell below
     /// the 0.9 target at seed 0; kept at 255 until that is understood).
     fn default() -> Self {

@@ -8,7 +8,7 @@
 //! test short — they do not enter the accuracy figures.
 //!
 //! The targets hold at this seed (0), not at every seed: over seeds 0–4 (measured
-//! 2026-12-14 with `examples/benchmark_effects.rs`, 1000 trees and the debiased little-bag
+//! 2026-12-14 with `benches/benchmark_effects.rs`, 1000 trees and the debiased little-bag
 //! variance) the mean CATE r was 0.881, 0.910, 0.884, 0.835, 0.896 and the mean coverage
 //! 0.942, 0.914, 0.890, 0.894, 0.937 (mean 0.915), with one ATE interval missing (bt_vy2,
 //! seed 2). Eight nominal 95 % intervals all hold in only about two runs of three, so the

@@ -10,7 +10,7 @@ loop over rows or vehicles.
     python3 benches/pandas_peer.py DIR [REPS]
 
 DIR holds `01_recordingMeta.csv`, `01_tracksMeta.csv`, `01_tracks.csv`, e.g. the files
-`cargo run --release -p cautraj-ingest --example bench_recording -- DIR` writes (the
+`cargo bench -p cautraj-ingest --bench bench_recording -- DIR` writes (the
 recording the criterion bench reads). Prints the median time and rows per second of REPS
 (default 10) end-to-end runs.
 """

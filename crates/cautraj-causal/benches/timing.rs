@@ -1,14 +1,14 @@
-//! Wall and CPU time of the issue-6 speed targets, with the machine's load average:
+//! Wall and CPU time of the causal stage's speed targets, with the machine's load average:
 //!
 //! 1. the whole eight-treatment analysis of the 880-row benchmark table with the default
 //!    settings (GPS + bootstrap B = 200 + 2 × 50 placebo refits, DML forest + intervals +
 //!    2 × 50 placebo refits, one random-common-cause and one data-subset refit);
 //! 2. the same without the random-common-cause and data-subset refits (the components the
-//!    issue's 9 s target lists);
+//!    9 s target lists);
 //! 3. one forest DML fit (cross-fitted GBM nuisances, R-loss-tuned causal forest, OOB
 //!    intervals) at 10 000 rows of synthetic partially linear data.
 //!
-//! `cargo run --release -p cautraj-causal --example timing [repeats]`
+//! `cargo bench -p cautraj-causal --bench timing -- [repeats]`
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -55,6 +55,7 @@ fn timed<T>(what: &str, f: impl Fn() -> T, repeats: usize) {
 
 fn main() {
     let repeats: usize = std::env::args()
+        .filter(|a| a != "--bench")
         .nth(1)
         .and_then(|s| s.parse().ok())
         .unwrap_or(1);

@@ -2,7 +2,7 @@
 //! loop `REPS` times and prints QP size, mean iterations, median solve time and median
 //! whole-step time (from the loop's own statistics).
 //!
-//! `cargo run --release -p cautraj-mpc --example solver_explore [-- VARIANT]`
+//! `cargo bench -p cautraj-mpc --bench solver_explore [-- VARIANT]`
 
 use cautraj_mpc::{BenchmarkScenario, Formulation, MpcQp, SolverConfig};
 
@@ -10,7 +10,7 @@ const SCENARIO: &str = include_str!("../../../fixtures/mpc-benchmark/scenario_la
 const REPS: usize = 40;
 
 fn main() {
-    let only = std::env::args().nth(1);
+    let only = std::env::args().filter(|a| a != "--bench").nth(1);
     let base = SolverConfig::default();
     let sparse = SolverConfig {
         formulation: Formulation::Sparse,

@@ -1,7 +1,7 @@
 //! Timed run of the whole eight-treatment analysis on the 880-row benchmark table, with
 //! the accuracy table against the known truth.
 //!
-//! `cargo run --release -p cautraj-causal --example benchmark_effects`
+//! `cargo bench -p cautraj-causal --bench benchmark_effects`
 
 #[path = "../tests/common/mod.rs"]
 mod common;

@@ -2,7 +2,7 @@
 //! prints per-treatment means of a transparent *proxy* outcome: the minimum bumper gap
 //! between the LC and FO/FT/BT over stage 3 (1 s after insertion). The real outcome (max
 //! interaction strength) needs the risk crate and is composed by the `cautraj` binary.
-//! `cargo run --release -p cautraj-sim --example truth_timing -- [recordings] [seed] [delta]
+//! `cargo bench -p cautraj-sim --bench truth_timing -- [recordings] [seed] [delta]
 //! [leader-only|reactive]`
 use std::time::Instant;
 
@@ -28,7 +28,7 @@ fn min_gap(sim: &SimOutput, c: &LaneChangeLogEntry) -> Option<f64> {
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
+    let args: Vec<String> = std::env::args().filter(|a| a != "--bench").collect();
     let n: u32 = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(4);
     let seed: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1);
     let delta: f64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(0.5);

@@ -1,10 +1,10 @@
-//! Single-thread cost of each stage of the issue-6 hot paths (CPU seconds on one rayon
+//! Single-thread cost of each stage of the causal hot paths (CPU seconds on one rayon
 //! thread, so the figures do not depend on the machine's load the way wall times do):
 //! the cross-fitted GBM nuisances, the forest tuning, the final forest with out-of-bag
 //! intervals at 10 000 rows, and the GPS, nuisance, final-stage and placebo steps of the
 //! eight-treatment analysis of the benchmark table.
 //!
-//! `cargo run --release -p cautraj-causal --example stage_costs`
+//! `cargo bench -p cautraj-causal --bench stage_costs`
 
 #[path = "../tests/common/mod.rs"]
 mod common;

@@ -1,5 +1,5 @@
 //! End-to-end ingest throughput over a folder of highD recordings, both cores:
-//! `cargo run --release -p cautraj-ingest --example ingest_throughput -- DIR`
+//! `cargo bench -p cautraj-ingest --bench ingest_throughput -- DIR`
 //! (`cautraj simulate --recordings 8 --out DIR` makes such a folder).
 
 use std::time::Instant;
@@ -8,9 +8,11 @@ use cautraj_ingest::{ExtractConfig, discover, extract_recording, read_recording}
 use rayon::prelude::*;
 
 fn main() {
-    let dir = std::env::args()
-        .nth(1)
-        .expect("usage: ingest_throughput DIR");
+    // `cargo bench` without a folder (every bench target at once) has nothing to read
+    let Some(dir) = std::env::args().filter(|a| a != "--bench").nth(1) else {
+        eprintln!("usage: ingest_throughput DIR (skipped)");
+        return;
+    };
     let files = discover(std::path::Path::new(&dir)).expect("recordings");
     let cfg = ExtractConfig::default();
     let t0 = Instant::now();

@@ -2,7 +2,7 @@
 //! features; diagnostic for the nuisance share of the analysis time) for a few bin counts,
 //! with the held-out R² of each setting.
 //!
-//! `cargo run --release -p cautraj-causal --example gbm_timing`
+//! `cargo bench -p cautraj-causal --bench gbm_timing`
 use std::time::Instant;
 
 use cautraj_causal::synthetic;

@@ -1,12 +1,13 @@
-//! The 10⁴ random closed loops of the issue, with the default solver settings and with
+//! 10⁴ random closed loops with the default solver settings and with
 //! clarabel's own defaults (equilibration and iterative refinement on) for comparison.
 //!
-//! `cargo run --release -p cautraj-mpc --example stress [-- N]`
+//! `cargo bench -p cautraj-mpc --bench stress [-- N]`
 
 use cautraj_mpc::{MpcConfig, SolverConfig, run_stress};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let n: usize = std::env::args()
+        .filter(|a| a != "--bench")
         .nth(1)
         .and_then(|a| a.parse().ok())
         .unwrap_or(10_000);

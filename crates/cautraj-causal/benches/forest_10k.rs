@@ -2,7 +2,7 @@
 //! intervals) at 10 000 rows on synthetic partially linear data, with the split between
 //! the nuisance stage and the forest stage.
 //!
-//! `cargo run --release -p cautraj-causal --example forest_10k [n]` (settings from the
+//! `cargo bench -p cautraj-causal --bench forest_10k -- [n]` (settings from the
 //! `CausalConfig` JSON file named by `CAUSAL_CONFIG`, defaults otherwise)
 
 use std::time::Instant;
@@ -14,6 +14,7 @@ use cautraj_causal::synthetic;
 
 fn main() {
     let n: usize = std::env::args()
+        .filter(|a| a != "--bench")
         .nth(1)
         .and_then(|s| s.parse().ok())
         .unwrap_or(10_000);
