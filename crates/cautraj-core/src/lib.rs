@@ -51,6 +51,7 @@ pub mod matrix;
 pub mod plan;
 pub mod risk;
 pub mod source;
+pub mod stats;
 pub mod table;
 pub mod types;
 

@@ -38,6 +38,20 @@ pub enum PipelineError {
         found: usize,
         wanted: usize,
     },
+    /// A dataset whose files cannot be listed.
+    #[error("{what}: cannot list the input")]
+    Input {
+        what: String,
+        #[source]
+        source: IngestError,
+    },
+    /// Too few valid lane changes for an analysis.
+    #[error("only {found} valid lane changes: too few for {what} ({needed} needed)")]
+    TooFewLaneChanges {
+        found: usize,
+        needed: usize,
+        what: String,
+    },
     /// A setting outside its domain.
     #[error("{0}")]
     Config(String),

@@ -17,6 +17,10 @@
 //! - [`experiment`]: the causal-prior experiment: baseline, causal arms with predicted,
 //!   permuted, uniform and true effects and the quintic on the same held-out cases, with
 //!   the analysis, the prior and the gain search on their own splits ([`run_arms`]);
+//! - [`reproduce`]: the paper's pipeline end to end on one data set, as one typed
+//!   [`Reproduction`] (the CLI's `reproduce` renders it), with the headline
+//!   [`Summary`];
+//! - [`extract`]: lane changes of one or several datasets' files, read in parallel;
 //! - [`risk`]: the one interaction-strength model of a data set, its lateral margin from
 //!   the data's lane width;
 //! - [`Observer`]: progress without printing.
@@ -52,7 +56,9 @@ pub mod closed_loop;
 pub mod data;
 pub mod error;
 pub mod experiment;
+pub mod extract;
 pub mod observer;
+pub mod reproduce;
 pub mod risk;
 pub mod truth;
 
@@ -61,7 +67,9 @@ pub use data::{
 };
 pub use error::PipelineError;
 pub use experiment::{ArmSettings, ArmsRun, PlanningArm, oracle_theta, run_arms};
+pub use extract::extract_datasets;
 pub use observer::{Observer, Silent};
+pub use reproduce::{DataSource, ReproduceConfig, Reproduction, Summary};
 pub use risk::{risk_for_cases, risk_for_simulation};
 pub use truth::{
     CaseTruth, Deltas, Response, Responses, TruthTable, parse_treatments, recording_truth,

@@ -145,6 +145,11 @@ where
 /// Box plots of position and lateral-speed deviation (per-case max and mean), one box per
 /// planner.
 pub fn write_boxplots(path: &Path, eval: &Evaluation) -> Result<(), PriorError> {
+    write_svg(path, &boxplots_svg(eval)?)
+}
+
+/// The SVG of [`write_boxplots`].
+pub fn boxplots_svg(eval: &Evaluation) -> Result<String, PriorError> {
     let panels: [(&str, Get); 4] = [
         ("max position deviation (m)", |m| m.pos_dev_max),
         ("mean position deviation (m)", |m| m.pos_dev_mean),
@@ -176,7 +181,7 @@ pub fn write_boxplots(path: &Path, eval: &Evaluation) -> Result<(), PriorError> 
         }
         root.present().map_err(fig_err)?;
     }
-    write_svg(path, &svg)
+    Ok(svg)
 }
 
 /// The deviation of one plan sample from the human sample at the same time.
@@ -185,6 +190,11 @@ type SampleDeviation = fn(&TraceRow, &TraceRow) -> f64;
 /// The paper's Fig. 12 reading: position and lateral-speed deviation of every sample of
 /// every case pooled, one box per planner (needs the traces).
 pub fn write_pooled_boxplots(path: &Path, eval: &Evaluation) -> Result<(), PriorError> {
+    write_svg(path, &pooled_boxplots_svg(eval)?)
+}
+
+/// The SVG of [`write_pooled_boxplots`].
+pub fn pooled_boxplots_svg(eval: &Evaluation) -> Result<String, PriorError> {
     let planners = shown(eval);
     let pooled = |p: &str, f: SampleDeviation| -> Vec<f64> {
         eval.cases
@@ -219,7 +229,7 @@ pub fn write_pooled_boxplots(path: &Path, eval: &Evaluation) -> Result<(), Prior
         }
         root.present().map_err(fig_err)?;
     }
-    write_svg(path, &svg)
+    Ok(svg)
 }
 
 fn range(v: impl Iterator<Item = f64>) -> (f64, f64) {
@@ -238,6 +248,11 @@ fn range(v: impl Iterator<Item = f64>) -> (f64, f64) {
 /// Overlay of one case: trajectory (d over s), lateral speed and yaw over time, for the
 /// human and every planner shown, each in its own colour (dashed lines on top).
 pub fn write_overlay(path: &Path, case: &CaseResult, title: &str) -> Result<(), PriorError> {
+    write_svg(path, &overlay_svg(case, title)?)
+}
+
+/// The SVG of [`write_overlay`].
+pub fn overlay_svg(case: &CaseResult, title: &str) -> Result<String, PriorError> {
     let tr = case
         .traces
         .as_ref()
@@ -310,7 +325,7 @@ pub fn write_overlay(path: &Path, case: &CaseResult, title: &str) -> Result<(), 
         }
         root.present().map_err(fig_err)?;
     }
-    write_svg(path, &svg)
+    Ok(svg)
 }
 
 /// The overlay cases: among cases with a baseline plan and traces, the best, the median and
@@ -346,25 +361,36 @@ fn write_svg(path: &Path, svg: &str) -> Result<(), PriorError> {
     Ok(())
 }
 
-/// Writes `deviation_boxplots.svg` (per case), `deviation_boxplots_pooled.svg` (all samples,
-/// with traces) and `overlay_{best,median,worst}.svg` into `dir`; returns the paths written.
+/// The figures of an evaluation as `(file name, SVG)`: `deviation_boxplots.svg` (per
+/// case), `deviation_boxplots_pooled.svg` (all samples, with traces) and
+/// `overlay_{best,median,worst}.svg`.
+pub fn evaluation_figures(eval: &Evaluation) -> Result<Vec<(String, String)>, PriorError> {
+    let mut out = vec![("deviation_boxplots.svg".to_string(), boxplots_svg(eval)?)];
+    if eval.cases.iter().any(|c| c.traces.is_some()) {
+        out.push((
+            "deviation_boxplots_pooled.svg".into(),
+            pooled_boxplots_svg(eval)?,
+        ));
+    }
+    for (label, c) in overlay_cases(eval) {
+        out.push((
+            format!("overlay_{label}.svg"),
+            overlay_svg(c, &format!("{label} case {}", c.id))?,
+        ));
+    }
+    Ok(out)
+}
+
+/// Writes [`evaluation_figures`] into `dir`; returns the paths written.
 pub fn write_figures(dir: &Path, eval: &Evaluation) -> Result<Vec<PathBuf>, PriorError> {
     std::fs::create_dir_all(dir).map_err(|e| PriorError::Io {
         path: dir.display().to_string(),
         message: e.to_string(),
     })?;
     let mut out = Vec::new();
-    let p = dir.join("deviation_boxplots.svg");
-    write_boxplots(&p, eval)?;
-    out.push(p);
-    if eval.cases.iter().any(|c| c.traces.is_some()) {
-        let p = dir.join("deviation_boxplots_pooled.svg");
-        write_pooled_boxplots(&p, eval)?;
-        out.push(p);
-    }
-    for (label, c) in overlay_cases(eval) {
-        let p = dir.join(format!("overlay_{label}.svg"));
-        write_overlay(&p, c, &format!("{label} case {}", c.id))?;
+    for (name, svg) in evaluation_figures(eval)? {
+        let p = dir.join(name);
+        write_svg(&p, &svg)?;
         out.push(p);
     }
     Ok(out)

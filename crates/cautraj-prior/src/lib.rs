@@ -54,7 +54,8 @@ pub use evaluate::{
     plan_trace, planner_rows, scenario_from_case, search_gains, tune_gains,
 };
 pub use figures::{
-    overlay_cases, write_boxplots, write_figures, write_overlay, write_pooled_boxplots,
+    boxplots_svg, evaluation_figures, overlay_cases, overlay_svg, pooled_boxplots_svg,
+    write_boxplots, write_figures, write_overlay, write_pooled_boxplots,
 };
 pub use prior::{
     PRIOR_MAX_BINS, PRIOR_TREATMENTS, PriorConfig, PriorWeights, RmseRow, RmseTable, SvWeights,

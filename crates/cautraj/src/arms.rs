@@ -15,8 +15,17 @@ use crate::report::{Report, num};
 /// (baseline) against 0.2 m (causal), mean lateral-speed deviation 0.3 against 0.12 m/s.
 const PAPER_NOTE: &str = "The paper reports, for its causal MPC against its baseline, a maximum position deviation of 1.2 m → 0.2 m and a mean lateral-speed deviation of 0.3 → 0.12 m/s; its baseline is not ours (ours is tuned to be human-like before any prior is added).";
 
-/// Writes `planning_arms.json` into `dir` and adds the experiment's section to `r`.
-pub fn report_section(r: &mut Report, dir: &Path, runs: &[ArmsRun]) -> Result<()> {
+/// Writes `planning_arms.json` (every run, with the per-case deviations) into `dir`.
+pub fn write_json(dir: &Path, runs: &[ArmsRun]) -> Result<()> {
+    let json = serde_json::to_vec_pretty(runs)?;
+    cautraj_ingest::output::write_atomic(&dir.join("planning_arms.json"), |f| {
+        std::io::Write::write_all(f, &json).map_err(|e| e.to_string())
+    })?;
+    Ok(())
+}
+
+/// Adds the experiment's section to `r`.
+pub fn report_section(r: &mut Report, runs: &[ArmsRun]) -> Result<()> {
     r.h(
         2,
         "Does causal knowledge make plans more human-like? (arms on held-out cases)",
@@ -130,10 +139,6 @@ pub fn report_section(r: &mut Report, dir: &Path, runs: &[ArmsRun]) -> Result<()
             arm_boxes(r, run, baseline, &infos, values, pooled, what)?;
         }
     }
-    let json = serde_json::to_vec_pretty(runs)?;
-    cautraj_ingest::output::write_atomic(&dir.join("planning_arms.json"), |f| {
-        std::io::Write::write_all(f, &json).map_err(|e| e.to_string())
-    })?;
     Ok(())
 }
 

@@ -3,17 +3,15 @@
 //! change replayed through the same machinery. The runs are
 //! [`cautraj_pipeline::closed_loop`]; this module reads the cases, writes
 //! `closed_loop.json`, `cases.csv` and a time–space figure, and renders the reproduce
-//! report's closed-loop section ([`report_section`]).
+//! report's closed-loop section ([`report_section`], [`write_comparison`]).
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use cautraj_core::{FeatureTable, InteractionRisk, LaneChange, Recording, Role};
+use cautraj_core::{LaneChange, Role};
 use cautraj_pipeline::closed_loop::{
-    ClosedLoopSettings, PlannerKind, PlannerRuns, Planners, compare_planners, replay_all,
-    run_planner,
+    ClosedLoopSettings, Comparison, PlannerKind, PlannerRuns, Planners, replay_all, run_planner,
 };
-use cautraj_prior::PriorWeights;
 use cautraj_prior::evaluate::TrajMetrics;
 use cautraj_risk::InteractionStrength;
 use cautraj_sim::{CaseMetrics, ClosedLoopRun};
@@ -517,48 +515,45 @@ pub fn time_space_svg(
     Ok(svg)
 }
 
-/// What [`report_section`] ran.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SectionResult {
-    /// The human replay and each planner that ran, in table order.
-    pub runs: Vec<PlannerRuns>,
-    /// Planners that could not run, with the reason.
-    pub skipped: Vec<(PlannerKind, String)>,
-    /// Wall time of the whole section (s).
-    pub seconds: f64,
+/// The time–space figure of the comparison: the case with the most handovers under the
+/// first planner (the baseline), every planner's closed loop against the replay, as
+/// `(case index, planner drawn, SVG)`; `None` without planners.
+fn time_space_figure(
+    cases: &[LaneChange],
+    runs: &[PlannerRuns],
+) -> Result<Option<(usize, String, String)>> {
+    let Some(first) = runs.first() else {
+        return Ok(None);
+    };
+    let fig_runs = runs.get(1).unwrap_or(first);
+    let k = most_handovers(fig_runs);
+    let panels: Vec<(&str, Option<&ClosedLoopRun>)> = runs[1..]
+        .iter()
+        .map(|p| (p.planner.as_str(), p.runs.get(k).and_then(Option::as_ref)))
+        .collect();
+    match cases.get(k) {
+        Some(lc) if !panels.is_empty() => {
+            let svg = time_space_svg(&format!("Closed loop vs replay, case {}", lc.id), &panels)
+                .map_err(|e| anyhow::anyhow!("time–space figure: {e}"))?;
+            Ok(Some((k, fig_runs.planner.clone(), svg)))
+        }
+        _ => Ok(None),
+    }
 }
 
-/// The reproduce report's closed-loop section: the human replay and the baseline, causal
-/// (with a prior; per-case weights from `table`, the cases' feature rows) and quintic
-/// planners on every case, side by side; writes
-/// `dir/closed_loop.json` (all planners) and `dir/cases_<planner>.csv`, and adds a heading,
-/// the table and the time–space figure of the case with the most baseline handovers to `r`.
-/// A planner that is not available is left out of the table and named in the text.
-#[allow(clippy::too_many_arguments)]
-pub fn report_section(
-    r: &mut Report,
+/// Writes a closed-loop comparison of `cases` into `dir`: `closed_loop.json` (all
+/// planners), `cases_<planner>.csv` and `time_space.svg`.
+pub fn write_comparison(
     dir: &Path,
     cases: &[LaneChange],
-    recordings: Option<&[Recording]>,
-    table: &FeatureTable,
-    prior: Option<&PriorWeights>,
-    risk: &dyn InteractionRisk,
+    with_recordings: bool,
     settings: &ClosedLoopSettings,
-    quiet: bool,
-) -> Result<SectionResult> {
-    let start = std::time::Instant::now();
-    let cautraj_pipeline::closed_loop::Comparison { runs, skipped } = compare_planners(
-        cases,
-        recordings,
-        table,
-        prior,
-        risk,
-        settings,
-        &Bars::new(quiet),
-    );
+    cmp: &Comparison,
+) -> Result<()> {
+    let Comparison { runs, skipped } = cmp;
     let json = serde_json::json!({
         "n_cases": cases.len(),
-        "with_recordings": recordings.is_some(),
+        "with_recordings": with_recordings,
         "settings": settings,
         "runs": runs,
         "skipped": skipped.iter().map(|(k, e)| (k.name(), e)).collect::<Vec<_>>(),
@@ -569,13 +564,31 @@ pub fn report_section(
         })
     };
     write_text("closed_loop.json", &serde_json::to_string_pretty(&json)?)?;
-    for p in &runs[1..] {
-        write_text(&format!("cases_{}.csv", p.planner), &cases_csv(&runs[0], p))?;
+    if let Some(human) = runs.first() {
+        for p in &runs[1..] {
+            write_text(&format!("cases_{}.csv", p.planner), &cases_csv(human, p))?;
+        }
     }
+    if let Some((_, _, svg)) = time_space_figure(cases, runs)? {
+        write_text("time_space.svg", &svg)?;
+    }
+    Ok(())
+}
+
+/// The reproduce report's closed-loop section for a comparison of `cases`: a heading, the
+/// human replay and every planner side by side, the planners that could not run, and the
+/// time–space figure of the case with the most baseline handovers.
+pub fn report_section(
+    r: &mut Report,
+    cases: &[LaneChange],
+    with_recordings: bool,
+    cmp: &Comparison,
+) -> Result<()> {
+    let Comparison { runs, skipped } = cmp;
     r.h(2, "Closed loop: planned lane changes in reacting traffic");
     r.p(format!(
         "Every lane change re-driven from t_s to the end of its planning window (the lateral settling) and at least t_e + 1 s, with the planner re-planning every 0.2 s towards the window's goal; {} replay their recording and hand over to the simulator's IDM driver once the planned LCV, as their leader, leaves a gap below the IDM desired gap and below the recorded one. Metrics follow nuPlan's closed-loop metrics (at-fault collisions, TTC within 0.95 s, progress, comfort bounds); the deviations are those of the open-loop evaluation over the planning window. `human` is the recorded lane change replayed through the same machinery.",
-        if recordings.is_some() {
+        if with_recordings {
             "all vehicles near the LCV"
         } else {
             "FO, FT and BT"
@@ -595,39 +608,25 @@ pub fn report_section(
                 .join("; ")
         ));
     }
-    let fig_runs = runs.get(1).unwrap_or(&runs[0]);
-    let k = most_handovers(fig_runs);
-    let panels: Vec<(&str, Option<&ClosedLoopRun>)> = runs[1..]
-        .iter()
-        .map(|p| (p.planner.as_str(), p.runs.get(k).and_then(Option::as_ref)))
-        .collect();
-    if let Some(lc) = cases.get(k)
-        && !panels.is_empty()
-    {
-        let svg = time_space_svg(&format!("Closed loop vs replay, case {}", lc.id), &panels)
-            .map_err(|e| anyhow::anyhow!("time–space figure: {e}"))?;
-        write_text("time_space.svg", &svg)?;
+    if let Some((k, planner, svg)) = time_space_figure(cases, runs)? {
         r.figure(
             "closed_loop_time_space.svg",
             format!(
-                "Time–space diagram of case {} (the most handovers under the {} planner): closed loop solid, replay dashed",
-                lc.id, fig_runs.planner
+                "Time–space diagram of case {} (the most handovers under the {planner} planner): closed loop solid, replay dashed",
+                cases[k].id
             ),
             svg,
         );
     }
-    Ok(SectionResult {
-        runs,
-        skipped,
-        seconds: start.elapsed().as_secs_f64(),
-    })
+    Ok(())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::report::Block;
-    use cautraj_pipeline::closed_loop::{CaseRow, DeviationSummary};
+    use cautraj_core::FeatureTable;
+    use cautraj_pipeline::closed_loop::{CaseRow, DeviationSummary, compare_planners};
     use cautraj_risk::fixtures::SyntheticCase;
     use cautraj_sim::{ClosedLoopCase, ClosedLoopConfig, ClosedLoopSummary};
 
@@ -648,18 +647,18 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let mut r = Report::default();
         let cases = cases();
-        let res = report_section(
-            &mut r,
-            dir.path(),
+        let settings = ClosedLoopSettings::default();
+        let res = compare_planners(
             &cases,
             None,
             &FeatureTable::new(),
             None,
             &InteractionStrength::default(),
-            &ClosedLoopSettings::default(),
-            true,
-        )
-        .unwrap();
+            &settings,
+            &cautraj_pipeline::Silent,
+        );
+        write_comparison(dir.path(), &cases, false, &settings, &res).unwrap();
+        report_section(&mut r, &cases, false, &res).unwrap();
         let names: Vec<&str> = res.runs.iter().map(|p| p.planner.as_str()).collect();
         assert_eq!(names, ["human", "baseline", "quintic"]);
         let skipped: Vec<PlannerKind> = res.skipped.iter().map(|s| s.0).collect();

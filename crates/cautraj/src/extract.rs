@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use cautraj_ingest::{
     Dataset, ExtractConfig, Extraction, HighdSource, extract_recording, read_recording,
 };
@@ -139,66 +139,21 @@ pub fn extract_highd(src: &HighdSource, cfg: &ExtractConfig, quiet: bool) -> Res
     Ok(all)
 }
 
-/// Reads and extracts every recording of several datasets, pooled (in parallel, with a
-/// progress bar). Cases keep their dataset's `source` name; when one dataset kind is given
-/// more than once, the recording ids of its `k`-th occurrence (0-based) are offset by
-/// `100 000 · k` so that `(source, recording, lcv)` stays unique.
+/// Reads and extracts every recording of several datasets, pooled, with a progress bar
+/// ([`cautraj_pipeline::extract_datasets`]).
 pub fn extract_datasets(
     datasets: &[Dataset],
     recordings: Option<&[u32]>,
     cfg: &ExtractConfig,
     quiet: bool,
 ) -> Result<Extraction> {
-    let mut all = extract_datasets_with(datasets, recordings, std::slice::from_ref(cfg), quiet)?;
+    let mut all = cautraj_pipeline::extract_datasets(
+        datasets,
+        recordings,
+        std::slice::from_ref(cfg),
+        &Bars::new(quiet),
+    )?;
     Ok(all.remove(0))
-}
-
-/// [`extract_datasets`] with several extraction configs at once: every file is read once
-/// and extracted with each config; one pooled extraction per config, in order.
-pub fn extract_datasets_with(
-    datasets: &[Dataset],
-    recordings: Option<&[u32]>,
-    cfgs: &[ExtractConfig],
-    quiet: bool,
-) -> Result<Vec<Extraction>> {
-    let mut units = Vec::new();
-    let mut seen: std::collections::HashMap<&'static str, u32> = Default::default();
-    for ds in datasets {
-        let k = seen.entry(ds.name()).or_insert(0);
-        let offset = 100_000 * *k;
-        *k += 1;
-        let us = ds
-            .units(recordings)
-            .with_context(|| format!("{ds}: cannot list the input"))?;
-        units.extend(us.into_iter().map(|u| (offset, u)));
-    }
-    if units.is_empty() {
-        bail!("no recordings to read (check --recordings)");
-    }
-    let pb = progress(units.len() as u64, "files", quiet);
-    let parts: Vec<Vec<Extraction>> = units
-        .par_iter()
-        .map(|(offset, u)| {
-            let recs = u.read()?;
-            let mut ex = vec![Extraction::default(); cfgs.len()];
-            for mut rec in recs {
-                rec.id += offset;
-                for (e, cfg) in ex.iter_mut().zip(cfgs) {
-                    e.merge(extract_recording(&rec, cfg));
-                }
-            }
-            pb.inc(1);
-            Ok::<_, cautraj_ingest::IngestError>(ex)
-        })
-        .collect::<std::result::Result<_, _>>()?;
-    pb.finish_and_clear();
-    let mut all = vec![Extraction::default(); cfgs.len()];
-    for p in parts {
-        for (a, e) in all.iter_mut().zip(p) {
-            a.merge(e);
-        }
-    }
-    Ok(all)
 }
 
 /// The datasets named on the command line, highD first, then CitySim, NGSIM, exiD.

@@ -3,30 +3,22 @@
 //! simulator data — the true interventional effects side by side.
 
 use std::collections::HashMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use cautraj_core::{FeatureTable, table::TREATMENTS};
-use cautraj_ingest::{Aggregate, ExtractConfig, Extraction, feature_table, write_outputs};
-use cautraj_sim::Treatment;
+use cautraj_pipeline::Responses;
+use cautraj_pipeline::reproduce::{
+    DataSource, PAPER_ATE, PAPER_CATE_MEAN, ReproduceConfig, Reproduction, placebo_p,
+};
+use cautraj_prior::Evaluation;
 use clap::Args;
 
-use crate::effects::{run_analysis, write_analysis};
-use crate::extract::{build_risk, progress};
+use crate::effects::write_analysis;
+use crate::extract::Bars;
 use crate::figures::{self, BoxGroup, Line};
 use crate::report::{Report, num};
-use cautraj_core::Planner;
-use cautraj_mpc::{QuinticPlanner, WindowEnd, case_window};
-use cautraj_pipeline::{CaseTruth, Responses};
-use cautraj_prior::{
-    EvalConfig, Evaluation, GainGrid, PlannerRow, PriorConfig, TargetMode, evaluate,
-    evaluate_targets, train_prior, tune_gains, write_figures,
-};
-
-/// The paper's reported ATEs (Fig. 9 / section III.B.a) and CATE means (Fig. 10).
-const PAPER_ATE: [f64; 8] = [1.03, 0.32, 0.84, 0.23, 0.38, -0.15, -0.62, -0.04];
-const PAPER_CATE_MEAN: [f64; 8] = [0.56, 0.36, 0.93, 0.12, 1.25, -0.47, -0.2, 0.0];
 
 #[derive(Args, Debug)]
 pub struct ReproduceArgs {
@@ -101,131 +93,6 @@ impl BehaviourArg {
     }
 }
 
-/// Fewest cases the experiment runs on: a behaviour's data with fewer valid lane changes
-/// is simulated again (same seeds, more recordings) up to this many.
-const MIN_ARMS_CASES: usize = 160;
-
-/// Headline numbers of a run, written to `summary.json` (and pinned by the golden test).
-#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
-pub struct Summary {
-    pub seed: u64,
-    pub quick: bool,
-    pub recordings: usize,
-    pub candidates: usize,
-    pub valid: usize,
-    pub rejections: std::collections::BTreeMap<String, usize>,
-    pub y_mean: f64,
-    pub treatments: Vec<TreatmentSummary>,
-    /// Valid cases and DML effects under the paper's and the strict SV rule
-    /// ([`crate::sv_rule`]).
-    #[serde(default)]
-    pub sv_rule: Option<crate::sv_rule::RuleComparison>,
-    /// Chosen gains of eq. 41.
-    pub alpha0: f64,
-    pub beta0: f64,
-    /// (metric, baseline mean, causal mean) over the held-out cases.
-    pub planning: Vec<(String, f64, Option<f64>)>,
-    /// The planner table over the held-out cases, planned to the lateral settling.
-    #[serde(default)]
-    pub planners: Vec<PlannerRow>,
-    /// The same planners with the window ending at `t_e` (stage 2 only).
-    #[serde(default)]
-    pub planners_stage2: Vec<PlannerRow>,
-    /// The causal-prior experiment: every arm, per driver behaviour and information
-    /// setting, on its held-out test cases.
-    #[serde(default)]
-    pub planning_arms: Vec<cautraj_pipeline::PlanningArm>,
-}
-
-#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
-pub struct TreatmentSummary {
-    pub treatment: String,
-    pub paper_ate: f64,
-    pub gps_ate: f64,
-    pub dml_ate: f64,
-    pub dml_lower: f64,
-    pub dml_upper: f64,
-    /// NaN (null in JSON) when the data are not simulated.
-    pub true_ate: Option<f64>,
-    pub cate_r: Option<f64>,
-    pub coverage: Option<f64>,
-    pub correlation: f64,
-    pub gps_placebo_p: f64,
-    pub dml_placebo_p: f64,
-    /// DML ATE with the pre-treatment adjustment set (stage 1 only, stage-1 effect
-    /// modifiers; [`cautraj_causal::CausalConfig::pre_treatment`]).
-    pub pre_dml_ate: f64,
-    pub pre_dml_lower: f64,
-    pub pre_dml_upper: f64,
-    pub pre_cate_r: Option<f64>,
-    pub pre_coverage: Option<f64>,
-    /// DML ATE under the paper-like graph with the cross-vehicle edges of section IV
-    /// ([`cautraj_causal::GraphVariant::CrossVehicle`]).
-    #[serde(default)]
-    pub cross_dml_ate: Option<f64>,
-}
-
-/// What the data stage produced.
-struct Data {
-    source: String,
-    extraction: Extraction,
-    /// True effects (and stage-2 responses) per case key (recording, lcv, crossing sample),
-    /// per treatment.
-    truth: Option<HashMap<(u32, u32, i64), Vec<CaseTruth>>>,
-    recordings: usize,
-    /// The same recordings extracted with the strict SV rule ([`crate::sv_rule`]).
-    strict: Extraction,
-}
-
-/// The simulated data, rendered as the report's source line.
-fn simulated(d: cautraj_pipeline::SimulatedData, seed: u64) -> Data {
-    Data {
-        source: format!(
-            "simulator (default configuration, {} drivers, with an {:.0} m section, {} recordings of {:.0} min, seed {})",
-            d.config.behaviour.name(),
-            d.config.section_length,
-            d.recordings,
-            d.config.duration_s / 60.0,
-            seed
-        ),
-        recordings: d.recordings,
-        extraction: d.extraction,
-        truth: Some(d.truth),
-        strict: d.strict,
-    }
-}
-
-/// A spinner for a stage without countable steps (hidden when quiet).
-fn spinner(what: &str, msg: &str, quiet: bool) -> indicatif::ProgressBar {
-    if quiet {
-        return indicatif::ProgressBar::hidden();
-    }
-    let sp = indicatif::ProgressBar::new_spinner();
-    sp.set_style(
-        indicatif::ProgressStyle::with_template("{prefix:>12} {spinner} {msg} ({elapsed})")
-            .expect("valid template"),
-    );
-    sp.set_prefix(what.to_string());
-    sp.set_message(msg.to_string());
-    sp.enable_steady_tick(std::time::Duration::from_millis(120));
-    sp
-}
-
-fn pearson(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len() as f64;
-    if a.len() < 2 {
-        return f64::NAN;
-    }
-    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
-    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
-    for (x, y) in a.iter().zip(b) {
-        sab += (x - ma) * (y - mb);
-        saa += (x - ma).powi(2);
-        sbb += (y - mb).powi(2);
-    }
-    sab / (saa * sbb).sqrt()
-}
-
 /// Which of the paper graph's stage-2 adjustment variables move when the simulator shifts
 /// the treatment: the evidence for (or against) adjusting for them.
 fn response_section(r: &mut Report, resp: &Responses, analysis: &cautraj_causal::Analysis) {
@@ -272,33 +139,6 @@ fn response_section(r: &mut Report, resp: &Responses, analysis: &cautraj_causal:
         ],
         rows,
     );
-}
-
-/// Means of `y` over `bins` quantile bins of `x` (ranks split into equal runs; ties in
-/// rank order): per case (the mean over the *other* cases of its bin, the mean over its
-/// whole bin). The leave-one-out mean is an honest prediction of `y` from `x` alone.
-fn binned_means(x: &[f64], y: &[f64], bins: usize) -> (Vec<f64>, Vec<f64>) {
-    let n = x.len();
-    let mut order: Vec<usize> = (0..n).collect();
-    order.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
-    let (mut loo, mut own) = (vec![f64::NAN; n], vec![f64::NAN; n]);
-    for c in order.chunks(n.div_ceil(bins.max(1)).max(1)) {
-        let sum: f64 = c.iter().map(|&i| y[i]).sum();
-        let m = c.len() as f64;
-        for &i in c {
-            own[i] = sum / m;
-            loo[i] = if c.len() > 1 {
-                (sum - y[i]) / (m - 1.0)
-            } else {
-                f64::NAN
-            };
-        }
-    }
-    (loo, own)
-}
-
-fn mean(v: &[f64]) -> f64 {
-    v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
 /// Renders the causal graph as SVG: one column per tier, edges as lines.
@@ -430,366 +270,166 @@ fn planner_section(r: &mut Report, eval: &Evaluation, stage2: &Evaluation) {
     r.table(&PLANNER_HEADER, planner_cells(stage2));
 }
 
-/// The experiment of `cautraj_pipeline::experiment` on every behaviour of
-/// `--behaviour` (simulated data), or once on a data set without truth. The main data
-/// serve the first behaviour when they have [`MIN_ARMS_CASES`] cases; otherwise, and for
-/// the other behaviours, the simulator runs again with the same seeds into `data_<name>`.
-fn run_arms_all(
-    a: &ReproduceArgs,
-    ex: &Extraction,
-    table: &FeatureTable,
-    truth: Option<&cautraj_pipeline::TruthMap>,
-    risk: &dyn cautraj_core::InteractionRisk,
-    target: usize,
-) -> Result<Vec<cautraj_pipeline::ArmsRun>> {
-    let presets: Vec<cautraj_pipeline::ArmSettings> = a
-        .baseline
-        .presets()
-        .into_iter()
-        .map(|s| cautraj_pipeline::ArmSettings { seed: a.seed, ..s })
-        .collect();
-    let bars = crate::extract::Bars::new(a.quiet);
-    let mut runs = Vec::new();
-    let Some(truth) = truth else {
-        if ex.lane_changes.len() < cautraj_pipeline::experiment::MIN_CASES {
-            return Ok(runs);
-        }
-        let none = vec![None; ex.lane_changes.len()];
-        let name = a.data.split(':').next().unwrap_or("data");
-        for settings in &presets {
-            runs.push(cautraj_pipeline::run_arms(
-                name,
-                &ex.lane_changes,
-                table,
-                &none,
-                risk,
-                settings,
-                &bars,
-            )?);
-        }
-        return Ok(runs);
-    };
-    for (k, b) in a.behaviour.behaviours().into_iter().enumerate() {
-        let reuse = k == 0 && ex.lane_changes.len() >= MIN_ARMS_CASES;
-        let sim = if reuse {
-            None
+impl ReproduceArgs {
+    /// The pipeline's configuration of these arguments.
+    pub fn config(&self) -> Result<ReproduceConfig> {
+        let data = if self.data == "sim" {
+            DataSource::Simulated
         } else {
-            Some(cautraj_pipeline::simulate_data_with(
-                &cautraj_sim::SimConfig {
-                    behaviour: b,
-                    ..cautraj_pipeline::sim_config()
-                },
-                a.seed,
-                target.max(MIN_ARMS_CASES),
-                risk,
-                &a.out.join(format!("data_{}", b.name())),
-                &bars,
-            )?)
-        };
-        let (cases, t, oracle) = match &sim {
-            None => (
-                &ex.lane_changes,
-                table.clone(),
-                cautraj_pipeline::oracle_theta(&ex.lane_changes, truth),
-            ),
-            Some(d) => {
-                let cases = &d.extraction.lane_changes;
-                (
-                    cases,
-                    feature_table(cases, Aggregate::Mean, Some(risk)),
-                    cautraj_pipeline::oracle_theta(cases, &d.truth),
+            DataSource::Dataset(cautraj_ingest::Dataset::parse(&self.data).with_context(|| {
+                format!(
+                    "--data must be `sim`, `highd:DIR`, `citysim:DIR`, `ngsim:FILE` or `exid:DIR` (got `{}`)",
+                    self.data
                 )
-            }
+            })?)
         };
-        for settings in &presets {
-            runs.push(cautraj_pipeline::run_arms(
-                b.name(),
-                cases,
-                &t,
-                &oracle,
-                risk,
-                settings,
-                &bars,
-            )?);
-        }
+        Ok(ReproduceConfig {
+            data,
+            work_dir: self.out.clone(),
+            quick: self.quick,
+            cases: self.cases,
+            seed: self.seed,
+            closed_loop: self.closed_loop,
+            behaviours: self.behaviour.behaviours(),
+            baselines: self.baseline.presets(),
+        })
     }
-    Ok(runs)
 }
 
 pub fn run(a: &ReproduceArgs) -> Result<()> {
     let t_all = Instant::now();
-    let mut timings: Vec<(&str, f64)> = Vec::new();
-    let target = a.cases.unwrap_or(if a.quick { 100 } else { 880 });
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("{}: cannot create", a.out.display()))?;
-
-    // 1. data
+    let rep = cautraj_pipeline::reproduce::run(&a.config()?, &Bars::new(a.quiet))?;
     let t0 = Instant::now();
-    let (data, risk) = if a.data == "sim" {
-        let risk = cautraj_pipeline::risk_for_simulation(
-            &cautraj_risk::RiskConfig::default(),
-            &cautraj_pipeline::sim_config(),
-        )?;
-        let d = cautraj_pipeline::simulate_data_with(
-            &cautraj_sim::SimConfig {
-                behaviour: a.behaviour.behaviours()[0],
-                ..cautraj_pipeline::sim_config()
-            },
-            a.seed,
-            target,
-            &risk,
-            &a.out.join("data"),
-            &crate::extract::Bars::new(a.quiet),
-        )?;
-        (simulated(d, a.seed), risk)
-    } else {
-        let ds = cautraj_ingest::Dataset::parse(&a.data).with_context(|| {
-            format!(
-                "--data must be `sim`, `highd:DIR`, `citysim:DIR`, `ngsim:FILE` or `exid:DIR` (got `{}`)",
-                a.data
-            )
-        })?;
-        let ecfg = ExtractConfig::default();
-        let mut both = crate::extract::extract_datasets_with(
-            std::slice::from_ref(&ds),
-            None,
-            &[ecfg.clone(), crate::sv_rule::strict(&ecfg)],
-            a.quiet,
-        )?;
-        let (ex, strict) = (both.remove(0), both.remove(0));
-        let risk = build_risk("gaussian", None, &ex.lane_changes)?;
-        let n = ex.recordings;
-        (
-            Data {
-                source: ds.to_string(),
-                extraction: ex,
-                truth: None,
-                recordings: n,
-                strict,
-            },
-            risk,
-        )
-    };
+    write_outputs(&a.out, &rep)?;
+    let mut timings = rep.timings.clone();
     timings.push((
-        "data (simulate + read + extract + truth)",
+        "outputs (tables, figures)".into(),
         t0.elapsed().as_secs_f64(),
     ));
-    let ex = &data.extraction;
-    if ex.lane_changes.len() < 20 {
-        bail!(
-            "only {} valid lane changes: too few for the causal analysis",
-            ex.lane_changes.len()
-        );
-    }
-
-    // 2. features and y
-    let t0 = Instant::now();
-    let table = feature_table(&ex.lane_changes, Aggregate::Mean, Some(&risk));
-    write_outputs(&a.out.join("extract"), ex, &table, Some(&risk))?;
-    timings.push(("features + y + outputs", t0.elapsed().as_secs_f64()));
-
-    // 3. causal effects
-    let t0 = Instant::now();
-    let mut ccfg = cautraj_causal::CausalConfig {
-        seed: a.seed,
-        ..Default::default()
-    };
-    ccfg.refute.placebo = if a.quick { 10 } else { 50 };
-    let analysis = run_analysis(&table, &[], &ccfg, a.quiet)?;
-    write_analysis(&a.out.join("effects"), &table, &analysis)?;
-    timings.push((
-        "causal effects (GPS, DML, refuters)",
-        t0.elapsed().as_secs_f64(),
-    ));
-    // the same estimators with the pre-treatment adjustment set, for comparison (no
-    // refuters: only the estimates and intervals are reported)
-    let t0 = Instant::now();
-    let mut pre_cfg = cautraj_causal::CausalConfig {
-        seed: a.seed,
-        ..cautraj_causal::CausalConfig::pre_treatment()
-    };
-    pre_cfg.refute.placebo = 0;
-    pre_cfg.refute.random_common_cause = 0;
-    pre_cfg.refute.subset = 0;
-    let pre = run_analysis(&table, &[], &pre_cfg, a.quiet)?;
-    write_analysis(&a.out.join("effects_pre_treatment"), &table, &pre)?;
-    timings.push((
-        "causal effects, pre-treatment adjustment (DML, GPS)",
-        t0.elapsed().as_secs_f64(),
-    ));
-    // the paper-like graph with the cross-vehicle edges of its section IV (no refuters)
-    let t0 = Instant::now();
-    let cross_cfg = cautraj_causal::CausalConfig {
-        graph: cautraj_causal::GraphVariant::CrossVehicle,
-        refute: pre_cfg.refute.clone(),
-        ..ccfg.clone()
-    };
-    let cross = run_analysis(&table, &[], &cross_cfg, a.quiet)?;
-    write_analysis(&a.out.join("effects_cross_vehicle"), &table, &cross)?;
-    timings.push((
-        "causal effects, cross-vehicle graph (DML, GPS)",
-        t0.elapsed().as_secs_f64(),
-    ));
-    // the strict surrounding-vehicle rule on the same recordings, for comparison
-    let t0 = Instant::now();
-    let sv_rule = crate::sv_rule::compare(
-        ex.lane_changes.len(),
-        &analysis,
-        &data.strict,
-        &risk,
-        &ccfg,
-        a.quiet,
-    )?;
-    timings.push((
-        "causal effects, strict SV rule (DML, GPS)",
-        t0.elapsed().as_secs_f64(),
-    ));
-
-    // truth aligned with the table rows
-    let truth_cols: Option<Vec<Vec<f64>>> = data.truth.as_ref().map(|m| {
-        (0..TREATMENTS.len())
-            .map(|j| {
-                table
-                    .ids
-                    .iter()
-                    .map(|id| {
-                        m.get(&cautraj_pipeline::case_key(id))
-                            .map_or(f64::NAN, |r| r[j].effect)
-                    })
-                    .collect()
-            })
-            .collect()
-    });
-    if let Some(tc) = &truth_cols {
-        let mut t = FeatureTable::new();
-        t.ids = table.ids.clone();
-        for (name, c) in TREATMENTS.iter().zip(tc) {
-            t.push_column(&format!("true_cate_{name}"), c.clone())?;
-        }
-        cautraj_ingest::write_table_csv(&a.out.join("effects/true_effects.csv"), &t)?;
-    }
-    // how the stage-2 columns respond to each treatment, over the table's cases
-    let responses: Option<Responses> = data.truth.as_ref().map(|m| {
-        let mut r = Responses::new(&Treatment::PAPER);
-        for row in table
-            .ids
-            .iter()
-            .filter_map(|id| m.get(&cautraj_pipeline::case_key(id)))
-        {
-            for (j, c) in row.iter().enumerate() {
-                r.add(j, c);
-            }
-        }
-        r
-    });
-    if let Some(r) = &responses {
-        let csv = r.to_csv();
-        cautraj_ingest::output::write_atomic(&a.out.join("effects/stage2_responses.csv"), |f| {
-            std::io::Write::write_all(f, csv.as_bytes()).map_err(|e| e.to_string())
-        })?;
-    }
-
-    // 4. an example plan of the baseline MPC (Fig. 11), the quintic reference beside it
-    let t0 = Instant::now();
-    let example = ex
-        .lane_changes
-        .iter()
-        .find(|lc| lc.duration() >= 3.0)
-        .unwrap_or(&ex.lane_changes[0]);
-    let planner = cautraj_mpc::BaselineMpc::new(cautraj_mpc::BaselineConfig::default())?;
-    let example_window = case_window(example, WindowEnd::Settle)?;
-    let plan = planner.plan_detailed(&example_window.scenario);
-    let example_quintic = QuinticPlanner::default()
-        .plan(&example_window.scenario)
-        .ok();
-    timings.push(("example plan", t0.elapsed().as_secs_f64()));
-
-    // 5. prior weights (stage-1 conditions → CATE) and both planners on every case
-    let t0 = Instant::now();
-    let cate_raw = analysis.cate_table(true);
-    let pcfg = PriorConfig {
-        seed: a.seed,
-        ..PriorConfig::default()
-    };
-    let sp = spinner("prior", "regressors: split + 5-fold RMSE table", a.quiet);
-    let (mut prior, rmse) = train_prior(&table, &cate_raw, &pcfg)?;
-    timings.push((
-        "prior: regressors (75/25 + 5-fold RMSE table, saved models)",
-        t0.elapsed().as_secs_f64(),
-    ));
-    let t0 = Instant::now();
-    sp.set_message("gain search (α0, β0) on the validation split");
-    let eval_cfg = EvalConfig::default();
-    let grid = GainGrid {
-        seed: a.seed,
-        ..GainGrid::default()
-    };
-    let search = tune_gains(&mut prior, &ex.lane_changes, &table, &eval_cfg, &grid)?;
-    sp.finish_and_clear();
-    let json = serde_json::to_vec_pretty(&prior)?;
-    cautraj_ingest::output::write_atomic(&a.out.join("prior.json"), |f| {
+    let report = render(&rep, &timings, t_all.elapsed().as_secs_f64())?;
+    report.write(&a.out)?;
+    let json = serde_json::to_vec_pretty(&rep.summary())?;
+    cautraj_ingest::output::write_atomic(&a.out.join("summary.json"), |f| {
         std::io::Write::write_all(f, &json).map_err(|e| e.to_string())
     })?;
-    timings.push((
-        "prior: gain search (α0, β0 grid on the validation split)",
-        t0.elapsed().as_secs_f64(),
-    ));
-    let t0 = Instant::now();
-    let validation: std::collections::HashSet<usize> = search.validation.iter().copied().collect();
-    let held: Vec<_> = (0..ex.lane_changes.len())
-        .filter(|i| !validation.contains(i))
-        .map(|i| ex.lane_changes[i].clone())
-        .collect();
-    let pb = progress(held.len() as u64, "planning", a.quiet);
-    // the baseline is planned once per case for both causal targets
-    let mut evals = evaluate_targets(
-        &held,
-        Some(&prior),
-        &table,
-        &eval_cfg,
-        &[eval_cfg.causal.target, TargetMode::Literal],
-        &|| pb.inc(1),
-    )?;
-    pb.finish_and_clear();
-    let eval_literal = evals.pop().context("literal-target evaluation")?;
-    let eval = evals.pop().context("default-target evaluation")?;
-    // the same cases with the window ending at t_e (the stage-2-only posing)
-    let eval_stage2 = evaluate(
-        &held,
-        None,
-        &table,
-        &EvalConfig {
-            window: WindowEnd::StageTwo,
-            keep_traces: false,
-            ..eval_cfg.clone()
-        },
-    )?;
-    let eval_dir = a.out.join("planning");
-    let fig_paths = write_figures(&eval_dir, &eval)?;
-    let write_text = |name: &str, text: &str| {
-        cautraj_ingest::output::write_atomic(&eval_dir.join(name), |f| {
+    if !a.quiet {
+        println!("{:<45} {:>8}", "stage", "seconds");
+        for (k, v) in &timings {
+            println!("{k:<45} {v:>8.2}");
+        }
+        println!("{:<45} {:>8.2}", "total", t_all.elapsed().as_secs_f64());
+    }
+    println!("wrote {}", a.out.join("report.md").display());
+    Ok(())
+}
+
+/// Writes the run's tables and figures under `out`: `extract/` (lane changes, features,
+/// rejections), `effects*/` (each analysis; with the true effects and stage-2 responses on
+/// simulated data), `prior.json`, `planning/` (evaluations, per-case table, figures, the
+/// experiment's arms) and `closed_loop/`.
+pub fn write_outputs(out: &Path, rep: &Reproduction) -> Result<()> {
+    let write_text = |path: PathBuf, text: &str| {
+        cautraj_ingest::output::write_atomic(&path, |f| {
             std::io::Write::write_all(f, text.as_bytes()).map_err(|e| e.to_string())
         })
     };
-    write_text("evaluation.json", &eval.to_json()?)?;
-    write_text("cases.csv", &eval.cases_csv())?;
-    write_text("evaluation_literal.json", &eval_literal.to_json()?)?;
-    write_text("evaluation_stage2.json", &eval_stage2.to_json()?)?;
-    timings.push((
-        "planners on every held-out case (two causal targets, stage-2 window)",
-        t0.elapsed().as_secs_f64(),
-    ));
+    cautraj_ingest::write_outputs(
+        &out.join("extract"),
+        &rep.extraction,
+        &rep.table,
+        Some(&rep.risk),
+    )?;
+    write_analysis(&out.join("effects"), &rep.table, &rep.analysis)?;
+    write_analysis(
+        &out.join("effects_pre_treatment"),
+        &rep.table,
+        &rep.pre_treatment,
+    )?;
+    write_analysis(
+        &out.join("effects_cross_vehicle"),
+        &rep.table,
+        &rep.cross_vehicle,
+    )?;
+    if let Some(tc) = &rep.truth_columns {
+        let mut t = FeatureTable::new();
+        t.ids = rep.table.ids.clone();
+        for (name, c) in TREATMENTS.iter().zip(tc) {
+            t.push_column(&format!("true_cate_{name}"), c.clone())?;
+        }
+        cautraj_ingest::write_table_csv(&out.join("effects/true_effects.csv"), &t)?;
+    }
+    if let Some(r) = &rep.responses {
+        write_text(out.join("effects/stage2_responses.csv"), &r.to_csv())?;
+    }
+    write_text(
+        out.join("prior.json"),
+        &serde_json::to_string_pretty(&rep.prior)?,
+    )?;
+    let planning = out.join("planning");
+    cautraj_prior::write_figures(&planning, &rep.evaluation)?;
+    write_text(planning.join("evaluation.json"), &rep.evaluation.to_json()?)?;
+    write_text(planning.join("cases.csv"), &rep.evaluation.cases_csv())?;
+    write_text(
+        planning.join("evaluation_literal.json"),
+        &rep.evaluation_literal.to_json()?,
+    )?;
+    write_text(
+        planning.join("evaluation_stage2.json"),
+        &rep.evaluation_stage2.to_json()?,
+    )?;
+    if !rep.arms.is_empty() {
+        crate::arms::write_json(&planning, &rep.arms)?;
+    }
+    if let Some(cl) = &rep.closed_loop {
+        let dir = out.join("closed_loop");
+        std::fs::create_dir_all(&dir)
+            .with_context(|| format!("{}: cannot create", dir.display()))?;
+        crate::closed_loop::write_comparison(
+            &dir,
+            &rep.held_out,
+            false,
+            &cl.settings,
+            &cl.comparison,
+        )?;
+    }
+    Ok(())
+}
 
-    // 5. report
-    let t0 = Instant::now();
+/// The figure caption of a planning figure, by its file name.
+fn planning_caption(name: &str) -> &'static str {
+    if name.contains("pooled") {
+        "Fig. 12 analogue: deviations from the human trajectory over all samples of all held-out cases pooled (as the paper plots them)"
+    } else if name.contains("box") {
+        "Deviations from the human trajectory, one value per case (maximum and mean over the case)"
+    } else if name.contains("best") {
+        "Figs. 13–15 analogue: the case with the smallest maximum position deviation of the baseline"
+    } else if name.contains("median") {
+        "Figs. 13–15 analogue: the case with the median maximum position deviation of the baseline"
+    } else {
+        "Figs. 13–15 analogue: the case with the largest maximum position deviation of the baseline"
+    }
+}
+
+/// The reproduction report of `rep`, with the stage times `timings` and the `total` wall
+/// time in its last section. Formats what the run returned: it computes no statistic of
+/// its own and writes nothing.
+pub fn render(rep: &Reproduction, timings: &[(String, f64)], total: f64) -> Result<Report> {
+    let ex = &rep.extraction;
+    let table = &rep.table;
+    let analysis = &rep.analysis;
+    let pre = &rep.pre_treatment;
+    let cross = &rep.cross_vehicle;
+    let known = rep.truth_columns.is_some();
     let mut r = Report::default();
     r.h(1, "cautraj reproduction report");
     r.p(format!(
         "Data: {}. {} valid lane changes. Seed {}. Generated by `cautraj reproduce{}` (cautraj {}).",
-        data.source,
+        rep.source,
         ex.lane_changes.len(),
-        a.seed,
-        if a.quick { " --quick" } else { "" },
+        rep.config.seed,
+        if rep.config.quick { " --quick" } else { "" },
         env!("CARGO_PKG_VERSION")
     ));
     r.p("Effects are on the min–max normalised scale of every variable (as the paper's magnitudes suggest) unless marked *raw* (per unit of the treatment, in units of y). Lateral variables are side-normalised: positive means towards the target lane.");
@@ -804,7 +444,7 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
             "valid",
         ],
         vec![vec![
-            data.recordings.to_string(),
+            rep.recordings.to_string(),
             ex.vehicles.to_string(),
             ex.rows.to_string(),
             ex.candidates.to_string(),
@@ -820,19 +460,16 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
             .collect(),
     );
     let y = table.column("y")?;
-    let mut ys = y.to_vec();
-    ys.sort_by(f64::total_cmp);
-    let q = |p: f64| ys[((ys.len() - 1) as f64 * p).round() as usize];
+    let q = |p: f64| cautraj_core::stats::quantile(y, p);
     r.p(format!(
         "Outcome y (max IS over stage 3): min {}, quartiles {} / {} / {}, max {}, zeros {:.1} %.",
-        num(ys[0], 3),
+        num(q(0.0), 3),
         num(q(0.25), 3),
         num(q(0.5), 3),
         num(q(0.75), 3),
-        num(ys[ys.len() - 1], 3),
-        100.0 * ys.iter().filter(|v| **v == 0.0).count() as f64 / ys.len() as f64
+        num(q(1.0), 3),
+        100.0 * y.iter().filter(|v| **v == 0.0).count() as f64 / y.len().max(1) as f64
     ));
-
     r.h(2, "Causal graph");
     r.p(format!(
         "{} variables, {} edges, acyclic: {}. DOT and Mermaid exports: `effects/graph.dot`, `effects/graph.mmd`.",
@@ -851,95 +488,21 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
     let mut rows = Vec::new();
     let mut cate_rows = Vec::new();
     let mut pre_rows = Vec::new();
-    let mut summary = Summary {
-        seed: a.seed,
-        quick: a.quick,
-        recordings: data.recordings,
-        candidates: ex.candidates,
-        valid: ex.lane_changes.len(),
-        rejections: ex
-            .rejection_counts()
-            .into_iter()
-            .map(|(k, v)| (k.to_string(), v))
-            .collect(),
-        y_mean: mean(y),
-        treatments: Vec::new(),
-        sv_rule: Some(sv_rule.clone()),
-        alpha0: prior.alpha0,
-        beta0: prior.beta0,
-        planning: eval
-            .summary
-            .iter()
-            .map(|m| (m.metric.clone(), m.baseline_mean, m.causal_mean))
-            .collect(),
-        planners: eval.planners.clone(),
-        planners_stage2: eval_stage2.planners.clone(),
-        planning_arms: Vec::new(),
-    };
     for (j, tname) in TREATMENTS.iter().enumerate() {
         let (Some(te), Some(pe), Some(ce)) =
             (analysis.get(tname), pre.get(tname), cross.get(tname))
         else {
             continue;
         };
-        let truth = truth_cols.as_ref().map(|tc| &tc[j]);
-        // (true ATE raw, true ATE normalised, Pearson r of θ with the per-case truth,
-        // interval coverage of the per-case truth)
-        let versus_truth = |te: &cautraj_causal::TreatmentEffects| match truth {
-            Some(tc) => {
-                let idx: Vec<usize> = (0..tc.len()).filter(|&i| tc[i].is_finite()).collect();
-                let tr: Vec<f64> = idx.iter().map(|&i| tc[i]).collect();
-                let th: Vec<f64> = idx
-                    .iter()
-                    .map(|&i| te.cate.theta[i] * te.raw_factor)
-                    .collect();
-                let (lo, hi): (Vec<f64>, Vec<f64>) = idx
-                    .iter()
-                    .map(|&i| {
-                        let (a, b) = (
-                            te.cate.lower[i] * te.raw_factor,
-                            te.cate.upper[i] * te.raw_factor,
-                        );
-                        (a.min(b), a.max(b))
-                    })
-                    .unzip();
-                let cov = idx
-                    .iter()
-                    .enumerate()
-                    .filter(|(k, _)| tr[*k] >= lo[*k] && tr[*k] <= hi[*k])
-                    .count() as f64
-                    / idx.len().max(1) as f64;
-                let tm = mean(&tr);
-                (tm, tm / te.raw_factor, pearson(&th, &tr), cov)
-            }
-            None => (f64::NAN, f64::NAN, f64::NAN, f64::NAN),
-        };
-        let (truth_raw, truth_norm, r_cate, cover) = versus_truth(te);
-        let (_, _, pre_r, pre_cover) = versus_truth(pe);
-        let pl = |p: &Option<cautraj_causal::refute::PlaceboSummary>| {
-            p.as_ref().map_or(f64::NAN, |p| p.p_value)
-        };
-        let known = truth.is_some();
-        summary.treatments.push(TreatmentSummary {
-            treatment: tname.to_string(),
-            paper_ate: PAPER_ATE[j],
-            gps_ate: te.gps.ate.estimate,
-            dml_ate: te.dml.ate.estimate,
-            dml_lower: te.dml.ate.lower,
-            dml_upper: te.dml.ate.upper,
-            true_ate: known.then_some(truth_norm),
-            cate_r: known.then_some(r_cate),
-            coverage: known.then_some(cover),
-            correlation: te.correlation,
-            gps_placebo_p: pl(&te.gps.placebo),
-            dml_placebo_p: pl(&te.dml.placebo),
-            pre_dml_ate: pe.dml.ate.estimate,
-            pre_dml_lower: pe.dml.ate.lower,
-            pre_dml_upper: pe.dml.ate.upper,
-            pre_cate_r: known.then_some(pre_r),
-            pre_coverage: known.then_some(pre_cover),
-            cross_dml_ate: Some(ce.dml.ate.estimate),
+        let tc = rep.truth_comparisons.get(j).copied().flatten();
+        let nan = f64::NAN;
+        let (truth_raw, truth_norm) = tc.map_or((nan, nan), |c| (c.ate_raw, c.ate));
+        let (r_cate, cover) = tc.map_or((nan, nan), |c| (c.paper.r, c.paper.coverage));
+        let (pre_r, pre_cover) = tc.map_or((nan, nan), |c| {
+            (c.pre_treatment.r, c.pre_treatment.coverage)
         });
+        let (ceiling, r_binned) = tc.map_or((nan, nan), |c| (c.ceiling, c.r_binned));
+        let pl = placebo_p;
         let holds = |e: &cautraj_causal::Effect| {
             if known {
                 (e.lower <= truth_norm && truth_norm <= e.upper).to_string()
@@ -993,24 +556,10 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
             num(pl(&te.dml.placebo), 3),
             num(te.dml.r2_treatment, 3),
         ]);
-        // what an effect of X alone can reach: the truth's own binned mean on X
-        let (ceiling, r_binned) = match (truth, te.x.first().and_then(|c| table.column(c).ok())) {
-            (Some(tc), Some(x)) => {
-                let idx: Vec<usize> = (0..tc.len())
-                    .filter(|&i| tc[i].is_finite() && x[i].is_finite())
-                    .collect();
-                let xs: Vec<f64> = idx.iter().map(|&i| x[i]).collect();
-                let tr: Vec<f64> = idx.iter().map(|&i| tc[i]).collect();
-                let th: Vec<f64> = idx.iter().map(|&i| te.cate.theta[i]).collect();
-                let (loo, own) = binned_means(&xs, &tr, 10);
-                (pearson(&loo, &tr), pearson(&th, &own))
-            }
-            _ => (f64::NAN, f64::NAN),
-        };
         cate_rows.push(vec![
             format!("`{tname}`"),
             num(PAPER_CATE_MEAN[j], 2),
-            num(mean(&te.cate.theta), 3),
+            num(cautraj_core::stats::mean(&te.cate.theta), 3),
             num(truth_norm, 3),
             num(r_cate, 3),
             num(ceiling, 3),
@@ -1034,7 +583,7 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
         rows,
     );
     r.p("The last column is the out-of-fold R² of the treatment nuisance E[T | X, W]: the share of the treatment's variance that the adjustment set explains. DML identifies the effect from the rest; near 1 (stage-2 speeds are almost fixed by the stage-1 speeds) the estimate rests on little variation and can be biased or noisy (weak overlap).");
-    if truth_cols.is_none() {
+    if !known {
         r.p("No true effects: the data are not simulated.");
     }
     for w in &analysis.warnings {
@@ -1100,9 +649,9 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
     for w in &pre.warnings {
         r.p(format!("Warning (pre-treatment): {w}"));
     }
-    crate::sv_rule::section(&mut r, &sv_rule);
-    if let Some(resp) = &responses {
-        response_section(&mut r, resp, &analysis);
+    crate::sv_rule::section(&mut r, &rep.sv_rule);
+    if let Some(resp) = &rep.responses {
+        response_section(&mut r, resp, analysis);
     }
     let groups: Vec<BoxGroup> = analysis
         .treatments
@@ -1142,7 +691,7 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
         ],
         cate_rows,
     );
-    if truth_cols.is_some() {
+    if known {
         r.p("The per-case truth is one re-run's finite difference: it varies with everything about the case, not only with the effect modifier X that θ(x) is a function of. *Ceiling*: the Pearson r of the truth with its own mean over the other cases of the same decile of X (leave one out), which is about the best any function of X alone can reach. *Binned truth*: the truth's mean per decile of X, what θ(x) estimates; r with it says how well θ tracks the effect's dependence on X. Coverage is of the per-case truth, so it also counts the case-to-case spread the intervals are not meant to cover.");
     }
     let panels: Vec<(String, Vec<f64>, Option<f64>)> = analysis
@@ -1189,11 +738,14 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
     );
 
     r.h(2, "Example plan of the baseline MPC (paper Fig. 11)");
-    match &plan {
+    let example = rep.example_case();
+    let example_window = &rep.example.window;
+    match &rep.example.plan {
         Ok(out) => {
             let human = &example_window.human;
             let p = &out.plan.steps;
-            let q: &[cautraj_core::PlanStep] = example_quintic.as_ref().map_or(&[], |q| &q.steps);
+            let q: &[cautraj_core::PlanStep] =
+                rep.example.quintic.as_ref().map_or(&[], |q| &q.steps);
             let lines =
                 |f: &dyn Fn(&cautraj_core::PlanStep) -> (f64, f64),
                  g: &dyn Fn(&cautraj_core::VehicleState) -> (f64, f64)| {
@@ -1272,6 +824,7 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
         2,
         "Prior weights: regressors from stage-1 conditions to the CATE",
     );
+    let (rmse, search, grid) = (&rep.rmse, &rep.search, &rep.grid);
     r.p(format!(
         "{} training and {} test cases (the paper's 75/25 split), plus {}-fold cross-validation. RMSE of the raw CATE (per unit of T, in units of y); the null model predicts the training mean (no skill). The SVR standardises its target (ε and C in units of the target's standard deviation) and takes C, ε and γ from a 27-point grid by 3-fold cross-validation on the training rows; the support vectors are those of the 75 % fit.",
         rmse.n_train, rmse.n_test, rmse.cv_folds
@@ -1358,13 +911,11 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
         }
     }
 
-    planner_section(&mut r, &eval, &eval_stage2);
+    let (eval, eval_literal) = (&rep.evaluation, &rep.evaluation_literal);
+    planner_section(&mut r, eval, &rep.evaluation_stage2);
 
     // the causal-prior experiment, per simulated driver behaviour (or on the data set)
-    let t_arms = Instant::now();
-    let arm_runs = run_arms_all(a, ex, &table, data.truth.as_ref(), &risk, target)?;
-    summary.planning_arms = arm_runs.iter().flat_map(|r| r.rows.clone()).collect();
-    if arm_runs.is_empty() {
+    if rep.arms.is_empty() {
         r.h(
             2,
             "Does causal knowledge make plans more human-like? (arms on held-out cases)",
@@ -1375,30 +926,10 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
             ex.lane_changes.len()
         ));
     } else {
-        crate::arms::report_section(&mut r, &a.out.join("planning"), &arm_runs)?;
+        crate::arms::report_section(&mut r, &rep.arms)?;
     }
-    let arms_s = t_arms.elapsed().as_secs_f64();
-    timings.push(("causal-prior experiment (arms per behaviour)", arms_s));
-
-    if a.closed_loop {
-        let cl_settings = cautraj_pipeline::closed_loop::ClosedLoopSettings {
-            causal: eval_cfg.causal.clone(),
-            quintic: eval_cfg.quintic,
-            window: eval_cfg.window,
-            ..Default::default()
-        };
-        let cl = crate::closed_loop::report_section(
-            &mut r,
-            &a.out.join("closed_loop"),
-            &held,
-            None,
-            &table,
-            Some(&prior),
-            &risk,
-            &cl_settings,
-            a.quiet,
-        )?;
-        timings.push(("closed loop: replay, baseline, causal, quintic", cl.seconds));
+    if let Some(cl) = &rep.closed_loop {
+        crate::closed_loop::report_section(&mut r, &rep.held_out, false, &cl.comparison)?;
     }
 
     r.h(
@@ -1438,45 +969,19 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
         "sign-test p",
     ];
     r.p("Causal target xo = the SV's position shifted by its safe gap (default):");
-    r.table(&header, metric_rows(&eval));
+    r.table(&header, metric_rows(eval));
     r.p("Literal reading of eq. 41 (xo = the SV's own position):");
-    r.table(&header, metric_rows(&eval_literal));
-    for p in &fig_paths {
-        if let (Some(name), Ok(svg)) = (
-            p.file_name().and_then(|n| n.to_str()),
-            std::fs::read_to_string(p),
-        ) {
-            let caption = if name.contains("pooled") {
-                "Fig. 12 analogue: deviations from the human trajectory over all samples of all held-out cases pooled (as the paper plots them)"
-            } else if name.contains("box") {
-                "Deviations from the human trajectory, one value per case (maximum and mean over the case)"
-            } else if name.contains("best") {
-                "Figs. 13–15 analogue: the case with the smallest maximum position deviation of the baseline"
-            } else if name.contains("median") {
-                "Figs. 13–15 analogue: the case with the median maximum position deviation of the baseline"
-            } else {
-                "Figs. 13–15 analogue: the case with the largest maximum position deviation of the baseline"
-            };
-            r.figure(&format!("planning_{name}"), caption, svg);
-        }
+    r.table(&header, metric_rows(eval_literal));
+    for (name, svg) in cautraj_prior::evaluation_figures(eval)? {
+        r.figure(&format!("planning_{name}"), planning_caption(&name), svg);
     }
 
-    // the report's own time, without the experiment and the closed loop run inside it
-    let inside: f64 = timings
-        .iter()
-        .filter(|(k, _)| k.starts_with("causal-prior experiment") || k.starts_with("closed loop"))
-        .map(|(_, v)| v)
-        .sum();
-    timings.push(("report", t0.elapsed().as_secs_f64() - inside));
     r.h(2, "Run");
     let mut trows: Vec<Vec<String>> = timings
         .iter()
         .map(|(k, v)| vec![k.to_string(), format!("{v:.2}")])
         .collect();
-    trows.push(vec![
-        "total".into(),
-        format!("{:.2}", t_all.elapsed().as_secs_f64()),
-    ]);
+    trows.push(vec!["total".into(), format!("{total:.2}")]);
     r.table(&["stage", "seconds"], trows);
     r.p(format!(
         "Machine: {} logical cores ({} rayon threads), {} {}.",
@@ -1485,51 +990,5 @@ pub fn run(a: &ReproduceArgs) -> Result<()> {
         std::env::consts::OS,
         std::env::consts::ARCH
     ));
-    r.write(&a.out)?;
-    let json = serde_json::to_vec_pretty(&summary)?;
-    cautraj_ingest::output::write_atomic(&a.out.join("summary.json"), |f| {
-        std::io::Write::write_all(f, &json).map_err(|e| e.to_string())
-    })?;
-    if !a.quiet {
-        println!("{:<45} {:>8}", "stage", "seconds");
-        for (k, v) in &timings {
-            println!("{k:<45} {v:>8.2}");
-        }
-        println!("{:<45} {:>8.2}", "total", t_all.elapsed().as_secs_f64());
-    }
-    println!("wrote {}", a.out.join("report.md").display());
-    Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn binned_means_are_per_quantile_bin_and_leave_one_out() {
-        // x out of order; two bins of three: {0, 1, 2} and {3, 4, 5} by x
-        let x = [5.0, 0.0, 4.0, 1.0, 3.0, 2.0];
-        let y = [6.0, 1.0, 5.0, 2.0, 4.0, 3.0];
-        let (loo, own) = binned_means(&x, &y, 2);
-        // low bin: y 1, 2, 3 (mean 2); high bin: y 4, 5, 6 (mean 5)
-        assert_eq!(own, vec![5.0, 2.0, 5.0, 2.0, 5.0, 2.0]);
-        // leave one out: the mean of the other two of the bin
-        assert_eq!(loo, vec![4.5, 2.5, 5.0, 2.0, 5.5, 1.5]);
-        // a y that depends on x only through its bin has a leave-one-out r near 1 ...
-        let x: Vec<f64> = (0..200).map(|i| i as f64).collect();
-        let y: Vec<f64> = x
-            .iter()
-            .map(|v| (v / 20.0).floor() + 0.01 * (v * 7.3).sin())
-            .collect();
-        let (loo, _) = binned_means(&x, &y, 10);
-        assert!(pearson(&loo, &y) > 0.99);
-        // ... and pure noise one near 0 (leave one out does not reward overfitting)
-        let noise: Vec<f64> = x
-            .iter()
-            .map(|v| (v * 12.9898).sin() * 43758.5453 % 1.0)
-            .collect();
-        let (loo, own) = binned_means(&x, &noise, 10);
-        assert!(pearson(&loo, &noise) < 0.15, "{}", pearson(&loo, &noise));
-        assert!(pearson(&own, &noise) > pearson(&loo, &noise));
-    }
+    Ok(r)
 }

@@ -1,93 +1,12 @@
 //! The reproduction report's comparison of the two surrounding-vehicle rules: the paper's
 //! (FO / FT / BT fixed at the start of the manoeuvre, `ExtractConfig::consistency_checks`
 //! false, the default) and the strict one (every SV keeps its role up to `t_e + 1 s`):
-//! the valid cases and the DML ATE of every treatment under each, on the same recordings.
+//! the valid cases and the DML ATE of every treatment under each, on the same recordings
+//! ([`cautraj_pipeline::reproduce::compare_rules`] estimates them).
 
-use anyhow::Result;
-use cautraj_causal::{Analysis, CausalConfig};
-use cautraj_core::table::TREATMENTS;
-use cautraj_ingest::{Aggregate, Extraction, feature_table};
-use cautraj_risk::{AnyField, InteractionStrength};
-use serde::{Deserialize, Serialize};
+use cautraj_pipeline::reproduce::{MIN_STRICT_CASES as MIN_CASES, RuleComparison};
 
-use crate::effects::run_analysis;
 use crate::report::{Report, num};
-
-/// Fewest strict cases for which the effects are estimated.
-const MIN_CASES: usize = 20;
-
-pub use cautraj_pipeline::strict_rule as strict;
-
-/// One treatment under both rules (DML, normalised scale and raw units).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct RuleEffect {
-    pub treatment: String,
-    pub default_ate: f64,
-    pub default_lower: f64,
-    pub default_upper: f64,
-    pub default_raw: f64,
-    /// `None` when the strict rule leaves too few cases.
-    pub strict_ate: Option<f64>,
-    pub strict_lower: Option<f64>,
-    pub strict_upper: Option<f64>,
-    pub strict_raw: Option<f64>,
-}
-
-/// Valid cases and effects under both rules (part of `summary.json`).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct RuleComparison {
-    pub default_valid: usize,
-    pub strict_valid: usize,
-    /// Cases the strict rule rejects as `sv_changed`.
-    pub sv_changed: usize,
-    pub effects: Vec<RuleEffect>,
-}
-
-/// Estimates the effects on the strict cases with the main analysis' settings (no
-/// refuters) and sets them beside the default analysis.
-pub fn compare(
-    default_valid: usize,
-    default: &Analysis,
-    strict_ex: &Extraction,
-    risk: &InteractionStrength<AnyField>,
-    ccfg: &CausalConfig,
-    quiet: bool,
-) -> Result<RuleComparison> {
-    let strict_an = if strict_ex.lane_changes.len() >= MIN_CASES {
-        let table = feature_table(&strict_ex.lane_changes, Aggregate::Mean, Some(risk));
-        let mut cfg = ccfg.clone();
-        cfg.refute.placebo = 0;
-        cfg.refute.random_common_cause = 0;
-        cfg.refute.subset = 0;
-        Some(run_analysis(&table, &[], &cfg, quiet)?)
-    } else {
-        None
-    };
-    let effects = TREATMENTS
-        .iter()
-        .filter_map(|t| {
-            let d = default.get(t)?;
-            let s = strict_an.as_ref().and_then(|a| a.get(t));
-            Some(RuleEffect {
-                treatment: t.to_string(),
-                default_ate: d.dml.ate.estimate,
-                default_lower: d.dml.ate.lower,
-                default_upper: d.dml.ate.upper,
-                default_raw: d.dml.ate_raw.estimate,
-                strict_ate: s.map(|s| s.dml.ate.estimate),
-                strict_lower: s.map(|s| s.dml.ate.lower),
-                strict_upper: s.map(|s| s.dml.ate.upper),
-                strict_raw: s.map(|s| s.dml.ate_raw.estimate),
-            })
-        })
-        .collect();
-    Ok(RuleComparison {
-        default_valid,
-        strict_valid: strict_ex.lane_changes.len(),
-        sv_changed: strict_ex.rejection_counts()["sv_changed"],
-        effects,
-    })
-}
 
 /// The report section.
 pub fn section(r: &mut Report, c: &RuleComparison) {
