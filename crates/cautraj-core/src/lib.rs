@@ -63,7 +63,7 @@ pub use learn::{FitError, Predict, Regressor};
 pub use matrix::{Mat, MatRef, ShapeError};
 pub use plan::{Plan, PlanError, PlanStep, Planner, Scenario, SvTrajectory};
 pub use risk::InteractionRisk;
-pub use source::{SourceError, TrajectorySource};
+pub use source::{ReadUnit, SourceError, SourceUnit, TrajectorySource};
 pub use table::{FeatureTable, TableError};
 pub use types::{
     Carriageway, Direction, Lane, Neighbours, Recording, SAMPLE_DT, SAMPLE_RATE_HZ, Track,

@@ -130,6 +130,9 @@ impl CitysimSource {
 }
 
 impl TrajectorySource for CitysimSource {
+    fn name(&self) -> &str {
+        "citysim"
+    }
     fn recordings(&self) -> Result<Vec<Recording>, SourceError> {
         let files = self.files()?;
         files

@@ -4,8 +4,9 @@
 //! and reads them into road-frame [`Recording`]s at 5 Hz.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
-use cautraj_core::{Recording, SourceError, TrajectorySource};
+use cautraj_core::{Recording, SourceError, SourceUnit, TrajectorySource};
 use rayon::prelude::*;
 
 use crate::citysim::{CitysimOptions, discover_citysim, read_citysim};
@@ -149,6 +150,104 @@ impl TrajectorySource for Dataset {
     fn recordings(&self) -> Result<Vec<Recording>, SourceError> {
         self.read_all().map_err(SourceError::from)
     }
+    fn name(&self) -> &str {
+        Dataset::name(self)
+    }
+    fn describe(&self) -> String {
+        self.to_string()
+    }
+    /// One part per file ([`Dataset::units`]).
+    fn units(
+        &self,
+        recordings: Option<&[u32]>,
+    ) -> Result<Vec<Box<dyn SourceUnit + '_>>, SourceError> {
+        Ok(Dataset::units(self, recordings)?
+            .into_iter()
+            .map(|u| Box::new(u) as Box<dyn SourceUnit>)
+            .collect())
+    }
+}
+
+impl SourceUnit for DatasetUnit {
+    fn label(&self) -> String {
+        DatasetUnit::label(self)
+    }
+    fn read(&self) -> Result<Vec<Recording>, SourceError> {
+        DatasetUnit::read(self).map_err(SourceError::from)
+    }
+}
+
+/// Opens a data set from the path part of a `kind:PATH` spec.
+pub type Opener = Box<dyn Fn(&str) -> Result<Arc<dyn TrajectorySource>, IngestError> + Send + Sync>;
+
+/// The data formats a `kind:PATH` spec (the command line's `--data`) can name: `highd`,
+/// `citysim`, `ngsim` and `exid` by default ([`Dataset`]); a program adds its own with
+/// [`Formats::register`], and everything downstream reads it through
+/// [`TrajectorySource`].
+pub struct Formats {
+    entries: Vec<(String, Opener)>,
+}
+
+impl Default for Formats {
+    fn default() -> Self {
+        let mut f = Self {
+            entries: Vec::new(),
+        };
+        for kind in ["highd", "citysim", "ngsim", "exid"] {
+            f.register(kind, move |path| {
+                Ok(Arc::new(Dataset::parse(&format!("{kind}:{path}"))?)
+                    as Arc<dyn TrajectorySource>)
+            });
+        }
+        f
+    }
+}
+
+impl Formats {
+    /// Registers `kind` (case-insensitive; replaces a kind of the same name): `open` gets
+    /// the text after `kind:`.
+    pub fn register(
+        &mut self,
+        kind: &str,
+        open: impl Fn(&str) -> Result<Arc<dyn TrajectorySource>, IngestError> + Send + Sync + 'static,
+    ) {
+        let kind = kind.to_ascii_lowercase();
+        self.entries.retain(|(k, _)| *k != kind);
+        self.entries.push((kind, Box::new(open)));
+    }
+    /// The registered kinds, in registration order.
+    pub fn kinds(&self) -> Vec<&str> {
+        self.entries.iter().map(|(k, _)| k.as_str()).collect()
+    }
+    /// Opens `kind:PATH` with the kind's opener.
+    pub fn open(&self, spec: &str) -> Result<Arc<dyn TrajectorySource>, IngestError> {
+        let bad = |message: String| IngestError::BadSpec {
+            spec: spec.to_string(),
+            message,
+        };
+        let expected = || {
+            self.kinds()
+                .iter()
+                .map(|k| format!("{k}:PATH"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let (kind, path) = spec
+            .split_once(':')
+            .ok_or_else(|| bad(format!("expected one of {}", expected())))?;
+        let kind = kind.to_ascii_lowercase();
+        let (_, open) = self
+            .entries
+            .iter()
+            .find(|(k, _)| *k == kind)
+            .ok_or_else(|| {
+                bad(format!(
+                    "unknown kind `{kind}`: expected one of {}",
+                    expected()
+                ))
+            })?;
+        open(path)
+    }
 }
 
 /// One readable piece of a dataset.
@@ -284,6 +383,45 @@ mod tests {
                 Err(IngestError::BadSpec { .. })
             ));
         }
+    }
+
+    #[test]
+    fn formats_open_the_builtin_kinds_and_registered_ones() {
+        let mut f = Formats::default();
+        assert_eq!(f.kinds(), ["highd", "citysim", "ngsim", "exid"]);
+        let d = f.open("HighD:/data/h").unwrap();
+        assert_eq!(
+            (d.name(), d.describe().as_str()),
+            ("highd", "highd:/data/h")
+        );
+        let e = f
+            .open("mine:/x")
+            .err()
+            .expect("not registered yet")
+            .to_string();
+        assert!(
+            e.contains("unknown kind `mine`") && e.contains("exid:PATH"),
+            "{e}"
+        );
+        assert!(f.open("no colon").is_err());
+        // a program's own format, read through the trait like the built-in ones
+        struct Mine(String);
+        impl TrajectorySource for Mine {
+            fn recordings(&self) -> Result<Vec<Recording>, SourceError> {
+                Err(SourceError::File {
+                    file: self.0.clone(),
+                    message: "empty".into(),
+                })
+            }
+            fn name(&self) -> &str {
+                "mine"
+            }
+        }
+        f.register("Mine", |path| Ok(Arc::new(Mine(path.to_string()))));
+        let m = f.open("mine:/x").unwrap();
+        assert_eq!(m.name(), "mine");
+        assert_eq!(m.recordings().unwrap_err().to_string(), "/x: empty");
+        assert!(m.units(None).is_err(), "the default split reads the source");
     }
 
     #[test]

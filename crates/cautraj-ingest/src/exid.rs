@@ -83,6 +83,9 @@ pub struct ExidSource {
 }
 
 impl TrajectorySource for ExidSource {
+    fn name(&self) -> &str {
+        "exid"
+    }
     fn recordings(&self) -> Result<Vec<Recording>, SourceError> {
         discover_exid(&self.dir)?
             .par_iter()

@@ -72,6 +72,9 @@ impl HighdSource {
 }
 
 impl TrajectorySource for HighdSource {
+    fn name(&self) -> &str {
+        "highd"
+    }
     fn recordings(&self) -> Result<Vec<Recording>, SourceError> {
         let files = self.files()?;
         files

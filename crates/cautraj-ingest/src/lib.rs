@@ -50,7 +50,7 @@ pub mod smooth;
 
 pub use cases::read_cases;
 pub use citysim::{CitysimOptions, CitysimSource, discover_citysim, read_citysim};
-pub use dataset::{Dataset, DatasetUnit};
+pub use dataset::{Dataset, DatasetUnit, Formats, Opener};
 pub use error::IngestError;
 pub use exid::{ExidFiles, ExidSource, discover_exid, read_exid};
 pub use extract::{

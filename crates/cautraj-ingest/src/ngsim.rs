@@ -161,6 +161,9 @@ impl NgsimSource {
 }
 
 impl TrajectorySource for NgsimSource {
+    fn name(&self) -> &str {
+        "ngsim"
+    }
     fn recordings(&self) -> Result<Vec<Recording>, SourceError> {
         self.read_all().map_err(SourceError::from)
     }

@@ -43,8 +43,11 @@ pub enum PipelineError {
     Input {
         what: String,
         #[source]
-        source: IngestError,
+        source: cautraj_core::SourceError,
     },
+    /// A data set's file could not be read.
+    #[error(transparent)]
+    Source(cautraj_core::SourceError),
     /// Too few valid lane changes for an analysis.
     #[error("only {found} valid lane changes: too few for {what} ({needed} needed)")]
     TooFewLaneChanges {

@@ -1,7 +1,9 @@
-//! Lane changes of dataset files: every file of one or several datasets read in parallel
-//! and extracted, pooled into one [`Extraction`] per extraction setting.
+//! Lane changes of dataset files: every part (file) of one or several
+//! [`TrajectorySource`]s read in parallel and extracted, pooled into one [`Extraction`] per
+//! extraction setting.
 
-use cautraj_ingest::{Dataset, ExtractConfig, Extraction, extract_recording};
+use cautraj_core::TrajectorySource;
+use cautraj_ingest::{ExtractConfig, Extraction, extract_recording};
 use rayon::prelude::*;
 
 use crate::{Observer, PipelineError};
@@ -11,26 +13,26 @@ use crate::{Observer, PipelineError};
 /// unique when, say, two highD folders are pooled.
 pub const RECORDING_ID_OFFSET: u32 = 100_000;
 
-/// Reads and extracts every recording of `datasets`, pooled (in parallel; the observer
-/// counts files under the stage `files`). Cases keep their dataset's `source` name; the
-/// recording ids of a dataset kind's repeated occurrences are offset by
-/// [`RECORDING_ID_OFFSET`]. Every file is read once and extracted with each config of
+/// Reads and extracts every recording of `sources`, pooled (their parts in parallel; the
+/// observer counts parts under the stage `files`). Cases keep their source's `source`
+/// name; the recording ids of a source kind's ([`TrajectorySource::name`]) repeated
+/// occurrences are offset by [`RECORDING_ID_OFFSET`]. Every file is read once and extracted with each config of
 /// `cfgs`; the result holds one pooled extraction per config, in order. `recordings`
 /// selects recording ids where the format has them.
-pub fn extract_datasets(
-    datasets: &[Dataset],
+pub fn extract_sources(
+    sources: &[&dyn TrajectorySource],
     recordings: Option<&[u32]>,
     cfgs: &[ExtractConfig],
     observer: &dyn Observer,
 ) -> Result<Vec<Extraction>, PipelineError> {
     let mut units = Vec::new();
-    let mut seen: std::collections::HashMap<&'static str, u32> = Default::default();
-    for ds in datasets {
-        let k = seen.entry(ds.name()).or_insert(0);
+    let mut seen: std::collections::HashMap<String, u32> = Default::default();
+    for src in sources {
+        let k = seen.entry(src.name().to_string()).or_insert(0);
         let offset = RECORDING_ID_OFFSET * *k;
         *k += 1;
-        let us = ds.units(recordings).map_err(|e| PipelineError::Input {
-            what: ds.to_string(),
+        let us = src.units(recordings).map_err(|e| PipelineError::Input {
+            what: src.describe(),
             source: e,
         })?;
         units.extend(us.into_iter().map(|u| (offset, u)));
@@ -53,9 +55,10 @@ pub fn extract_datasets(
                 }
             }
             observer.advance(1);
-            Ok::<_, cautraj_ingest::IngestError>(ex)
+            Ok::<_, cautraj_core::SourceError>(ex)
         })
-        .collect::<Result<_, _>>()?;
+        .collect::<Result<_, _>>()
+        .map_err(PipelineError::Source)?;
     observer.finish();
     let mut all = vec![Extraction::default(); cfgs.len()];
     for p in parts {
@@ -64,4 +67,78 @@ pub fn extract_datasets(
         }
     }
     Ok(all)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use cautraj_core::{Recording, SourceError};
+    use cautraj_ingest::Dataset;
+
+    fn fixture() -> Dataset {
+        Dataset::Highd(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/highd"),
+        )
+    }
+
+    /// A format of the caller's own: the fixture's recordings, read once, under another
+    /// name (the trait's default split, one part).
+    struct Mine(Vec<Recording>);
+    impl TrajectorySource for Mine {
+        fn recordings(&self) -> Result<Vec<Recording>, SourceError> {
+            Ok(self.0.clone())
+        }
+        fn name(&self) -> &str {
+            "mine"
+        }
+    }
+
+    #[test]
+    fn any_source_pools_and_repeated_kinds_get_offset_ids() {
+        let hd = fixture();
+        let cfg = ExtractConfig::default();
+        let one = extract_sources(&[&hd], None, std::slice::from_ref(&cfg), &crate::Silent)
+            .unwrap()
+            .remove(0);
+        assert!(!one.lane_changes.is_empty());
+        let mine = Mine(hd.recordings().unwrap());
+        // highD twice and the custom format once: the second highD is offset, the custom
+        // one is a kind of its own and is not
+        let all = extract_sources(&[&hd, &hd, &mine], None, &[cfg], &crate::Silent)
+            .unwrap()
+            .remove(0);
+        let n = one.lane_changes.len();
+        assert_eq!(all.lane_changes.len(), 3 * n);
+        let ids: Vec<u32> = all.lane_changes.iter().map(|lc| lc.id.recording).collect();
+        let base: Vec<u32> = one.lane_changes.iter().map(|lc| lc.id.recording).collect();
+        let mut expected = base.clone();
+        expected.extend(base.iter().map(|r| r + RECORDING_ID_OFFSET));
+        expected.extend(base.iter().copied());
+        let mut got = ids.clone();
+        got.sort_unstable();
+        expected.sort_unstable();
+        assert_eq!(got, expected);
+    }
+
+    #[test]
+    fn a_source_that_cannot_be_listed_or_read_is_an_error_naming_it() {
+        let missing = Dataset::Highd("/nonexistent/highd".into());
+        let e = extract_sources(
+            &[&missing],
+            None,
+            &[ExtractConfig::default()],
+            &crate::Silent,
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("/nonexistent/highd"), "{e}");
+        let empty = Mine(Vec::new());
+        let e = extract_sources(
+            &[&empty],
+            Some(&[7]),
+            &[ExtractConfig::default()],
+            &crate::Silent,
+        );
+        // one (empty) part: nothing to extract, but no error either
+        assert!(e.unwrap()[0].lane_changes.is_empty());
+    }
 }

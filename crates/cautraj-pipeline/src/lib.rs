@@ -20,7 +20,8 @@
 //! - [`reproduce`]: the paper's pipeline end to end on one data set, as one typed
 //!   [`Reproduction`] (the CLI's `reproduce` renders it), with the headline
 //!   [`Summary`];
-//! - [`extract`]: lane changes of one or several datasets' files, read in parallel;
+//! - [`extract`]: lane changes of one or several [`cautraj_core::TrajectorySource`]s,
+//!   their files read in parallel;
 //! - [`risk`]: the one interaction-strength model of a data set, its lateral margin from
 //!   the data's lane width;
 //! - [`Observer`]: progress without printing.
@@ -67,7 +68,7 @@ pub use data::{
 };
 pub use error::PipelineError;
 pub use experiment::{ArmSettings, ArmsRun, PlanningArm, oracle_theta, run_arms};
-pub use extract::extract_datasets;
+pub use extract::extract_sources;
 pub use observer::{Observer, Silent};
 pub use reproduce::{DataSource, ReproduceConfig, Reproduction, Summary};
 pub use risk::{risk_for_cases, risk_for_simulation};

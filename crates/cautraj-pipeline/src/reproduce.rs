@@ -10,13 +10,14 @@
 //! writes the tables; [`Reproduction::summary`] is the headline numbers of `summary.json`.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 use cautraj_causal::{Analysis, CausalConfig, GraphVariant, TreatmentEffects};
 use cautraj_core::table::TREATMENTS;
-use cautraj_core::{FeatureTable, LaneChange, Plan, Planner, stats};
-use cautraj_ingest::{Aggregate, Dataset, ExtractConfig, Extraction, feature_table};
+use cautraj_core::{FeatureTable, LaneChange, Plan, Planner, TrajectorySource, stats};
+use cautraj_ingest::{Aggregate, ExtractConfig, Extraction, feature_table};
 use cautraj_mpc::{
     BaselineConfig, BaselineMpc, BaselineOutcome, CaseWindow, MpcError, QuinticPlanner, WindowEnd,
     case_window,
@@ -49,17 +50,28 @@ pub const MIN_ARMS_CASES: usize = 160;
 pub const TRUTH_BINS: usize = 10;
 
 /// Where the lane changes come from.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Clone)]
 pub enum DataSource {
     /// The embedded simulator (highD format, with interventional truth), simulated until
     /// [`ReproduceConfig::target_cases`] valid lane changes are found.
     Simulated,
-    /// A dataset on disk (no truth).
-    Dataset(Dataset),
+    /// Any data set read through [`TrajectorySource`] (no truth): a built-in format
+    /// ([`cautraj_ingest::Dataset`], or by name with [`cautraj_ingest::Formats`]) or one of
+    /// the caller's own.
+    Source(Arc<dyn TrajectorySource>),
+}
+
+impl std::fmt::Debug for DataSource {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            DataSource::Simulated => f.write_str("Simulated"),
+            DataSource::Source(s) => write!(f, "Source({})", s.describe()),
+        }
+    }
 }
 
 /// Settings of [`run`].
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct ReproduceConfig {
     pub data: DataSource,
     /// Folder for the simulated recordings (`data/`, and `data_<behaviour>/` for the
@@ -561,10 +573,10 @@ pub fn run(cfg: &ReproduceConfig, observer: &dyn Observer) -> Result<Reproductio
                 risk,
             )
         }
-        DataSource::Dataset(ds) => {
+        DataSource::Source(src) => {
             let ecfg = ExtractConfig::default();
-            let mut both = crate::extract::extract_datasets(
-                std::slice::from_ref(ds),
+            let mut both = crate::extract::extract_sources(
+                &[src.as_ref()],
                 None,
                 &[ecfg.clone(), crate::strict_rule(&ecfg)],
                 observer,
@@ -576,7 +588,7 @@ pub fn run(cfg: &ReproduceConfig, observer: &dyn Observer) -> Result<Reproductio
                 &ex.lane_changes,
             )?;
             let n = ex.recordings;
-            (ds.to_string(), n, ex, strict, None, risk)
+            (src.describe(), n, ex, strict, None, risk)
         }
     };
     time("data (simulate + read + extract + truth)", t0);
@@ -837,7 +849,7 @@ fn run_arms_all(
         }
         let none = vec![None; ex.lane_changes.len()];
         let name = match &cfg.data {
-            DataSource::Dataset(ds) => ds.name(),
+            DataSource::Source(src) => src.name(),
             DataSource::Simulated => "data",
         };
         for settings in &presets {

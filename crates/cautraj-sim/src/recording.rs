@@ -141,6 +141,9 @@ impl SimSource {
 }
 
 impl TrajectorySource for SimSource {
+    fn name(&self) -> &str {
+        "sim"
+    }
     /// Each run is converted right away and dropped: a 15-minute run holds about 60 MB of
     /// 25 Hz rows, its 5 Hz recording a tenth of that.
     fn recordings(&self) -> Result<Vec<Recording>, SourceError> {

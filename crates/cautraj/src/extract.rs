@@ -140,15 +140,19 @@ pub fn extract_highd(src: &HighdSource, cfg: &ExtractConfig, quiet: bool) -> Res
 }
 
 /// Reads and extracts every recording of several datasets, pooled, with a progress bar
-/// ([`cautraj_pipeline::extract_datasets`]).
+/// ([`cautraj_pipeline::extract_sources`]).
 pub fn extract_datasets(
     datasets: &[Dataset],
     recordings: Option<&[u32]>,
     cfg: &ExtractConfig,
     quiet: bool,
 ) -> Result<Extraction> {
-    let mut all = cautraj_pipeline::extract_datasets(
-        datasets,
+    let sources: Vec<&dyn cautraj_core::TrajectorySource> = datasets
+        .iter()
+        .map(|d| d as &dyn cautraj_core::TrajectorySource)
+        .collect();
+    let mut all = cautraj_pipeline::extract_sources(
+        &sources,
         recordings,
         std::slice::from_ref(cfg),
         &Bars::new(quiet),

@@ -276,7 +276,7 @@ impl ReproduceArgs {
         let data = if self.data == "sim" {
             DataSource::Simulated
         } else {
-            DataSource::Dataset(cautraj_ingest::Dataset::parse(&self.data).with_context(|| {
+            DataSource::Source(cautraj_ingest::Formats::default().open(&self.data).with_context(|| {
                 format!(
                     "--data must be `sim`, `highd:DIR`, `citysim:DIR`, `ngsim:FILE` or `exid:DIR` (got `{}`)",
                     self.data
