@@ -1,4 +1,4 @@
-//! Exactness and determinism tests of the issue (small sizes: they run in debug builds).
+//! Exactness and determinism tests of the learners (small sizes: they run in debug builds).
 
 use cautraj_learn::binning::BinMapper;
 use cautraj_learn::rng::SplitMix64;

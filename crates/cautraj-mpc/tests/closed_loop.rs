@@ -16,7 +16,7 @@ fn random_closed_loops_300() {
     assert!(s.slack_steps > 0);
 }
 
-/// The 10⁴ run of the issue (release: `cargo test -p cautraj-mpc --release -- --ignored`).
+/// The 10⁴ random closed loops of the stress requirement (release: `cargo test -p cautraj-mpc --release -- --ignored`).
 #[test]
 #[ignore]
 fn random_closed_loops_10k() {

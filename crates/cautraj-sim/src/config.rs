@@ -139,7 +139,7 @@ pub struct SimConfig {
 }
 
 impl Default for SimConfig {
-    /// Calibrated against highD 01 (see [`crate::calibration_table`]; the issue-4 report
+    /// Calibrated against highD 01 (see [`crate::calibration_table`]; docs/SIMULATOR.md
     /// lists the table).
     fn default() -> Self {
         SimConfig {
