@@ -50,6 +50,7 @@ pub mod learn;
 pub mod matrix;
 pub mod plan;
 pub mod risk;
+pub mod rng;
 pub mod source;
 pub mod stats;
 pub mod table;

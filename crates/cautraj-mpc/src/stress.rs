@@ -1,7 +1,8 @@
 //! Random closed-loop scenarios for robustness runs: speeds 0–45 m/s, lateral offsets up to
 //! a lane, random limits, wheelbase and reference lane changes. Deterministic per seed
-//! (splitmix64, no external RNG).
+//! (the workspace's SplitMix64, [`cautraj_core::rng`]).
 
+use cautraj_core::rng::SplitMix64;
 use serde::{Deserialize, Serialize};
 
 use crate::config::MpcConfig;
@@ -9,25 +10,14 @@ use crate::error::MpcError;
 use crate::model::{Input, State};
 use crate::mpc::{Mpc, TableReference, closed_loop};
 
-/// splitmix64: tiny, deterministic, good enough for scenario sampling.
+/// The scenario sampler: SplitMix64 with uniform draws.
 #[derive(Debug, Clone)]
-pub struct SplitMix(u64);
+struct Sampler(SplitMix64);
 
-impl SplitMix {
-    pub fn new(seed: u64) -> Self {
-        Self(seed)
-    }
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
+impl Sampler {
     /// Uniform in [lo, hi).
-    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        let u = (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-        lo + (hi - lo) * u
+    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.0.next_f64()
     }
 }
 
@@ -57,7 +47,9 @@ fn quintic(x: f64, x_start: f64, length: f64, w: f64) -> (f64, f64) {
 /// Draw scenario number `index` of the stream `seed`, starting from `base`'s weights and
 /// solver settings.
 pub fn random_scenario(seed: u64, index: u64, base: &MpcConfig) -> RandomScenario {
-    let mut r = SplitMix::new(seed ^ index.wrapping_mul(0xA24B_AED4_963E_E407));
+    let mut r = Sampler(SplitMix64::new(
+        seed ^ index.wrapping_mul(0xA24B_AED4_963E_E407),
+    ));
     let mut cfg = base.clone();
     cfg.wheelbase = r.uniform(2.2, 3.5);
     let l = &mut cfg.limits;
