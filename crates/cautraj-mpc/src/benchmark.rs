@@ -201,16 +201,14 @@ pub fn run_benchmark_scenario(json: &str) -> Result<(Vec<PlanRow>, Stats), MpcEr
 
 fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<(), MpcError> {
     let io = |e: std::io::Error| MpcError::Io(format!("{}: {e}", path.display()));
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".into());
-    let tmp = path.with_file_name(format!(".{name}.tmp{}", std::process::id()));
-    std::fs::write(&tmp, bytes).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        io(e)
-    })
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(std::path::Path::new("."));
+    let mut tmp = tempfile::NamedTempFile::new_in(dir).map_err(io)?;
+    std::io::Write::write_all(&mut tmp, bytes).map_err(io)?;
+    tmp.persist(path).map_err(|e| io(e.error))?;
+    Ok(())
 }
 
 /// The whole `cautraj plan --scenario FILE --out plan.csv [--stats stats.json]` command:

@@ -150,26 +150,26 @@ pub fn pairs_csv_with(
         RiskError::Csv(format!("{what} {}: {e}", p.display()))
     };
     let reader = fs::File::open(input).map_err(|e| io("cannot open", input, e))?;
-    let name = output
-        .file_name()
-        .ok_or_else(|| RiskError::Csv(format!("{} is not a file name", output.display())))?;
-    let tmp = output.with_file_name(format!(
-        ".{}.tmp{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    let result = (|| {
-        let file = fs::File::create(&tmp).map_err(|e| io("cannot create", &tmp, e))?;
-        let rows = process_pairs(
-            std::io::BufReader::new(reader),
-            std::io::BufWriter::new(file),
-            config,
-        )?;
-        fs::rename(&tmp, output).map_err(|e| io("cannot rename to", output, e))?;
-        Ok(rows)
-    })();
-    if result.is_err() {
-        let _ = fs::remove_file(&tmp);
+    if output.file_name().is_none() {
+        return Err(RiskError::Csv(format!(
+            "{} is not a file name",
+            output.display()
+        )));
     }
-    result
+    let dir = output
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    // a uniquely named temporary file beside the output, renamed into place when complete
+    // (removed on any error)
+    let mut tmp =
+        tempfile::NamedTempFile::new_in(dir).map_err(|e| io("cannot create in", dir, e))?;
+    let rows = process_pairs(
+        std::io::BufReader::new(reader),
+        std::io::BufWriter::new(tmp.as_file_mut()),
+        config,
+    )?;
+    tmp.persist(output)
+        .map_err(|e| io("cannot rename to", output, e.error))?;
+    Ok(rows)
 }

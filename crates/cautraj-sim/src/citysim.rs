@@ -147,11 +147,11 @@ pub fn write_citysim_with(
         source: e,
     };
     std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
-    let path = dir.join(format!("{name}.csv"));
-    let tmp = dir.join(format!(".{name}.csv.tmp"));
-    std::fs::write(&tmp, to_citysim_csv_with(sim, layout)).map_err(|e| io(&tmp, e))?;
-    std::fs::rename(&tmp, &path).map_err(|e| io(&path, e))?;
-    Ok(path)
+    crate::highd::write_atomic(
+        dir,
+        &format!("{name}.csv"),
+        &to_citysim_csv_with(sim, layout),
+    )
 }
 
 #[cfg(test)]

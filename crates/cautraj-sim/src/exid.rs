@@ -188,11 +188,7 @@ pub fn write_exid(
         ("tracks", &f.tracks),
     ] {
         let name = format!("{rec_id:02}_{suffix}.csv");
-        let path = dir.join(&name);
-        let tmp = dir.join(format!(".{name}.tmp"));
-        std::fs::write(&tmp, text).map_err(|e| io(&tmp, e))?;
-        std::fs::rename(&tmp, &path).map_err(|e| io(&path, e))?;
-        out.push(path);
+        out.push(crate::highd::write_atomic(dir, &name, text)?);
     }
     Ok(out)
 }

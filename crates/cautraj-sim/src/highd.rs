@@ -214,15 +214,18 @@ pub fn to_highd_files(rec_id: u32, sim: &SimOutput) -> Result<HighdFiles, SimErr
     })
 }
 
-fn write_atomic(dir: &Path, name: &str, contents: &str) -> Result<PathBuf, SimError> {
+/// Writes `dir/name` atomically: a uniquely named temporary file in `dir`, renamed into
+/// place (so a reader never sees half a file, and concurrent writers never share a
+/// temporary name).
+pub(crate) fn write_atomic(dir: &Path, name: &str, contents: &str) -> Result<PathBuf, SimError> {
     let path = dir.join(name);
-    let tmp = dir.join(format!(".{name}.tmp"));
     let io = |p: &Path, e: std::io::Error| SimError::Io {
         path: p.display().to_string(),
         source: e,
     };
-    std::fs::write(&tmp, contents).map_err(|e| io(&tmp, e))?;
-    std::fs::rename(&tmp, &path).map_err(|e| io(&path, e))?;
+    let mut tmp = tempfile::NamedTempFile::new_in(dir).map_err(|e| io(dir, e))?;
+    std::io::Write::write_all(&mut tmp, contents.as_bytes()).map_err(|e| io(&path, e))?;
+    tmp.persist(&path).map_err(|e| io(&path, e.error))?;
     Ok(path)
 }
 
