@@ -1,5 +1,6 @@
 //! Least squares on top of nalgebra, seeded sub-streams and small statistics helpers.
 
+use cautraj_core::stats;
 use nalgebra::{DMatrix, DVector};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -87,62 +88,34 @@ pub fn rng(seed: u64, a: u64, b: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(sub_seed(seed, a, b))
 }
 
+// The statistics below are core's ([`cautraj_core::stats`]), with the causal stage's
+// fallback for undefined values made explicit: 0 (an empty or constant column adds nothing
+// to a sum of effects, a correlation or an interval).
+
+/// Mean; 0 for an empty slice.
 pub fn mean(v: &[f64]) -> f64 {
-    if v.is_empty() {
-        0.0
-    } else {
-        v.iter().sum::<f64>() / v.len() as f64
-    }
+    stats::or(stats::mean(v), 0.0)
 }
 
 /// Sample standard deviation (n − 1); 0 for fewer than two values.
 pub fn sd(v: &[f64]) -> f64 {
-    if v.len() < 2 {
-        return 0.0;
-    }
-    let m = mean(v);
-    (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
+    stats::or(stats::sd(v), 0.0)
 }
 
-/// Pearson correlation; 0 when either side is constant.
+/// Pearson correlation; 0 when either side is constant or there are fewer than two pairs.
 pub fn pearson(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len().min(b.len());
-    if n < 2 {
-        return 0.0;
-    }
-    let (ma, mb) = (mean(&a[..n]), mean(&b[..n]));
-    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
-    for i in 0..n {
-        let (da, db) = (a[i] - ma, b[i] - mb);
-        sab += da * db;
-        saa += da * da;
-        sbb += db * db;
-    }
-    if saa <= 0.0 || sbb <= 0.0 {
-        0.0
-    } else {
-        sab / (saa * sbb).sqrt()
-    }
+    stats::or(stats::pearson(a, b), 0.0)
 }
 
-/// Linear-interpolated quantile (type 7) of unsorted data; `q` clamped to [0, 1].
+/// Linear-interpolated quantile (type 7) of unsorted data; `q` clamped to [0, 1]; 0 for an
+/// empty slice.
 pub fn quantile(v: &[f64], q: f64) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    let mut s: Vec<f64> = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    quantile_sorted(&s, q)
+    stats::or(stats::quantile(v, q), 0.0)
 }
 
+/// [`quantile`] of sorted data.
 pub fn quantile_sorted(s: &[f64], q: f64) -> f64 {
-    if s.is_empty() {
-        return 0.0;
-    }
-    let h = q.clamp(0.0, 1.0) * (s.len() - 1) as f64;
-    let lo = h.floor() as usize;
-    let hi = (lo + 1).min(s.len() - 1);
-    s[lo] + (h - lo as f64) * (s[hi] - s[lo])
+    stats::or(stats::quantile_sorted(s, q), 0.0)
 }
 
 /// Standard normal quantile (statrs' inverse CDF); `p` clamped to [1e-15, 1 − 1e-15] so

@@ -345,22 +345,14 @@ pub struct Stats {
     pub per_step: Vec<StepStats>,
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
+/// Median of solve times; 0 when there were none.
+fn median(v: &[f64]) -> f64 {
+    cautraj_core::stats::or(cautraj_core::stats::median(v), 0.0)
 }
 
 impl Stats {
     pub fn from_steps(per_step: Vec<StepStats>, step_us: &mut [f64]) -> Self {
-        let mut solve: Vec<f64> = per_step
+        let solve: Vec<f64> = per_step
             .iter()
             .flat_map(|s| s.qps.iter().map(|q| q.solve_us))
             .collect();
@@ -374,7 +366,7 @@ impl Stats {
             steps: per_step.len(),
             qp_solves,
             fallbacks: per_step.iter().filter(|s| s.fallback).count(),
-            solve_us_median: median(&mut solve),
+            solve_us_median: median(&solve),
             solve_us_max,
             step_us_median: median(step_us),
             iterations_mean: if qp_solves > 0 {

@@ -1,5 +1,6 @@
 //! Calibration against the published statistics of highD recording 01.
 
+use cautraj_core::stats;
 use serde::{Deserialize, Serialize};
 
 use crate::output::SimOutput;
@@ -22,28 +23,15 @@ impl CalibrationRow {
 /// Duration of highD 01 (s); count statistics are scaled to it.
 pub const HIGHD01_DURATION_S: f64 = 901.56;
 
+/// Mean and sample standard deviation; 0 where undefined (no values; one value's sd).
 fn mean_sd(v: &[f64]) -> (f64, f64) {
-    if v.is_empty() {
-        return (0.0, 0.0);
-    }
-    let m = v.iter().sum::<f64>() / v.len() as f64;
-    let var = if v.len() > 1 {
-        v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (v.len() - 1) as f64
-    } else {
-        0.0
-    };
-    (m, var.sqrt())
+    let m = stats::or(stats::mean(v), 0.0);
+    (m, stats::or(stats::sd(v), 0.0))
 }
 
-/// Linear-interpolation quantile of sorted data.
+/// Linear-interpolation quantile (type 7) of sorted data; 0 for none.
 fn quantile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return 0.0;
-    }
-    let h = q * (sorted.len() - 1) as f64;
-    let lo = h.floor() as usize;
-    let hi = h.ceil() as usize;
-    sorted[lo] + (h - lo as f64) * (sorted[hi] - sorted[lo])
+    stats::or(stats::quantile_sorted(sorted, q), 0.0)
 }
 
 /// The published statistics of highD recording 01 (docs/SIMULATOR.md), computed on the simulated recordings
