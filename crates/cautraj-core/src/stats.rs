@@ -84,6 +84,35 @@ pub fn pearson(a: &[f64], b: &[f64]) -> f64 {
     }
 }
 
+/// Tukey's box of the finite values of `v`: `[lower whisker, q1, median, q3, upper
+/// whisker]` with type-7 quartiles and whiskers at the most extreme values within 1.5 IQR
+/// of the box; `None` without finite values.
+pub fn tukey_box(v: &[f64]) -> Option<[f64; 5]> {
+    let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    if s.is_empty() {
+        return None;
+    }
+    s.sort_by(f64::total_cmp);
+    let (q1, q2, q3) = (
+        quantile_sorted(&s, 0.25),
+        quantile_sorted(&s, 0.5),
+        quantile_sorted(&s, 0.75),
+    );
+    let iqr = q3 - q1;
+    let lo = s
+        .iter()
+        .copied()
+        .find(|x| *x >= q1 - 1.5 * iqr)
+        .unwrap_or(s[0]);
+    let hi = s
+        .iter()
+        .rev()
+        .copied()
+        .find(|x| *x <= q3 + 1.5 * iqr)
+        .unwrap_or(s[s.len() - 1]);
+    Some([lo, q1, q2, q3, hi])
+}
+
 /// Means of `y` over `bins` bins of equal counts by the rank of `x` (ties broken by
 /// position), per element: `(leave_one_out, own)`, where `own[i]` is the mean of `y` over
 /// `i`'s whole bin and `leave_one_out[i]` the mean over the *other* members of the bin (NaN
@@ -137,6 +166,21 @@ mod tests {
         assert_eq!(quantile(&v, 7.0), 4.0, "q clamped");
         assert!((pearson(&[1.0, 2.0, 3.0], &[2.0, 4.0, 7.0]) - 0.9933992677987828).abs() < 1e-12);
         assert_eq!(pearson(&[1.0, 2.0, 3.0], &[3.0, 2.0, 1.0]), -1.0);
+    }
+
+    #[test]
+    fn tukey_boxes_clip_whiskers_at_one_and_a_half_iqr() {
+        let v: Vec<f64> = (0..=100).map(f64::from).collect();
+        assert_eq!(tukey_box(&v).unwrap(), [0.0, 25.0, 50.0, 75.0, 100.0]);
+        let mut w = v.clone();
+        w.extend([1000.0, f64::NAN]);
+        assert_eq!(
+            tukey_box(&w).unwrap()[4],
+            100.0,
+            "outlier beyond the whisker"
+        );
+        assert!(tukey_box(&[f64::NAN]).is_none());
+        assert!(tukey_box(&[]).is_none());
     }
 
     #[test]

@@ -14,32 +14,10 @@ fn fig_err<E: std::fmt::Display>(e: E) -> PriorError {
     PriorError::Figure(e.to_string())
 }
 
-/// Quartiles and whiskers (1.5 IQR, clipped to the data) of `v` (non-empty).
+/// Quartiles and whiskers (1.5 IQR, clipped to the data) of `v`
+/// ([`cautraj_core::stats::tukey_box`]).
 pub fn box_stats(v: &[f64]) -> Option<[f64; 5]> {
-    let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
-    if s.is_empty() {
-        return None;
-    }
-    s.sort_by(f64::total_cmp);
-    let q = |p: f64| {
-        let h = p * (s.len() - 1) as f64;
-        let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
-        s[lo] + (h - lo as f64) * (s[hi] - s[lo])
-    };
-    let (q1, q2, q3) = (q(0.25), q(0.5), q(0.75));
-    let iqr = q3 - q1;
-    let lo = s
-        .iter()
-        .copied()
-        .find(|&x| x >= q1 - 1.5 * iqr)
-        .unwrap_or(s[0]);
-    let hi = s
-        .iter()
-        .rev()
-        .copied()
-        .find(|&x| x <= q3 + 1.5 * iqr)
-        .unwrap_or(s[s.len() - 1]);
-    Some([lo, q1, q2, q3, hi])
+    cautraj_core::stats::tukey_box(v)
 }
 
 type Get = fn(&TrajMetrics) -> f64;

@@ -33,32 +33,9 @@ fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
-/// Quartiles and 1.5-IQR whiskers of a sample.
+/// Quartiles and 1.5-IQR whiskers of a sample ([`cautraj_core::stats::tukey_box`]).
 pub fn five_numbers(v: &[f64]) -> Option<[f64; 5]> {
-    let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
-    if s.is_empty() {
-        return None;
-    }
-    s.sort_by(f64::total_cmp);
-    let q = |p: f64| {
-        let h = (s.len() - 1) as f64 * p;
-        let (i, f) = (h.floor() as usize, h - h.floor());
-        s[i] + f * (s[(i + 1).min(s.len() - 1)] - s[i])
-    };
-    let (q1, q2, q3) = (q(0.25), q(0.5), q(0.75));
-    let iqr = q3 - q1;
-    let lo = s
-        .iter()
-        .copied()
-        .find(|x| *x >= q1 - 1.5 * iqr)
-        .unwrap_or(s[0]);
-    let hi = s
-        .iter()
-        .rev()
-        .copied()
-        .find(|x| *x <= q3 + 1.5 * iqr)
-        .unwrap_or(q3);
-    Some([lo, q1, q2, q3, hi])
+    cautraj_core::stats::tukey_box(v)
 }
 
 /// One box-plot group: a label, one or more samples (drawn side by side) and an optional
@@ -69,16 +46,23 @@ pub struct BoxGroup {
     pub marker: Option<f64>,
 }
 
-/// Box plots of groups, with a legend naming the samples of each group.
+/// Box plots of groups, with a legend naming the samples of each group; whiskers end at the
+/// last values within 1.5 IQR of the box and the values beyond them are not drawn.
 pub fn box_plot(title: &str, ylabel: &str, groups: &[BoxGroup], series: &[&str]) -> Res<String> {
     let mut svg = String::new();
     {
         let width = (120 + 90 * groups.len()).max(500) as u32;
         let root = SVGBackend::with_string(&mut svg, (width, 420)).into_drawing_area();
         root.fill(&WHITE)?;
-        let vals = groups
-            .iter()
-            .flat_map(|g| g.samples.iter().flatten().copied().chain(g.marker));
+        // the axis spans the whiskers and markers: points beyond the whiskers are not drawn,
+        // so a few far outliers must not squeeze every box into a line
+        let vals = groups.iter().flat_map(|g| {
+            g.samples
+                .iter()
+                .filter_map(|s| five_numbers(s))
+                .flat_map(|[lo, _, _, _, hi]| [lo, hi])
+                .chain(g.marker)
+        });
         let (y0, y1) = range(vals);
         // headroom above the data for the legend (upper right), so it never hides a box
         let y1 = y1 + 0.3 * (y1 - y0);
