@@ -149,9 +149,10 @@ impl Regressor for Ridge {
     }
 }
 
-/// Cross-fitted out-of-fold predictions: fold k is predicted by a model fitted on the other
-/// folds (the DML sample splitting that removes own-observation overfitting bias).
-pub fn cross_fit(
+/// Cross-fitted out-of-fold predictions of a nuisance: fold k is predicted by a model
+/// fitted on the other folds (the DML sample splitting that removes own-observation
+/// overfitting bias), by learn's one cross-fitting loop ([`cautraj_learn::cross_fit_by`]).
+pub fn cross_fit_nuisance(
     learner: &dyn Nuisance,
     features: MatRef<'_>,
     target: &[f64],
@@ -164,34 +165,19 @@ pub fn cross_fit(
             "cross-fit: rows, targets and folds differ".into(),
         ));
     }
-    let parts: Vec<(Vec<usize>, Vec<f64>)> = (0..k)
-        .into_par_iter()
-        .map(|f| {
-            let test: Vec<usize> = (0..n).filter(|&i| folds[i] == f).collect();
-            let train: Vec<usize> = (0..n).filter(|&i| folds[i] != f).collect();
-            if test.is_empty() {
-                return Ok((test, Vec::new()));
-            }
-            if train.is_empty() {
-                return Err(CausalError::TooFewRows {
-                    got: n,
-                    need: 2 * k,
-                });
-            }
-            let xtr = features.select_rows(&train);
-            let xte = features.select_rows(&test);
+    cautraj_learn::cross_fit_by(
+        folds,
+        |train, test| {
+            let xtr = features.select_rows(train);
+            let xte = features.select_rows(test);
             let ytr: Vec<f64> = train.iter().map(|&i| target[i]).collect();
-            let p = learner.fit_predict(xtr.as_ref(), &ytr, xte.as_ref())?;
-            Ok((test, p))
-        })
-        .collect::<Result<_, CausalError>>()?;
-    let mut out = vec![0.0; n];
-    for (idx, p) in parts {
-        for (i, v) in idx.into_iter().zip(p) {
-            out[i] = v;
-        }
-    }
-    Ok(out)
+            learner.fit_predict(xtr.as_ref(), &ytr, xte.as_ref())
+        },
+        |_| CausalError::TooFewRows {
+            got: n,
+            need: 2 * k,
+        },
+    )
 }
 
 /// Cross-fitted constant (fold-wise training mean): the exact nuisance of a treatment that is
@@ -251,8 +237,8 @@ pub fn residualise(
     let folds = fold_assignment(n, k, seed);
     // the two nuisances are independent: their 2K fits share the thread pool
     let (y_hat, t_hat) = rayon::join(
-        || cross_fit(outcome, features, y, &folds, k),
-        || cross_fit(treatment, features, t, &folds, k),
+        || cross_fit_nuisance(outcome, features, y, &folds, k),
+        || cross_fit_nuisance(treatment, features, t, &folds, k),
     );
     let (y_hat, t_hat) = (y_hat?, t_hat?);
     Ok(Residuals {

@@ -48,8 +48,49 @@ pub fn cross_fit<R: Regressor>(
     Ok(CrossFit { predictions, folds })
 }
 
-/// Cross-fitting with a given fold per row (e.g. grouped folds) and optional weights: for
-/// every fold `f`, fit on the rows not in `f` and predict the rows in `f`.
+/// What [`cross_fit_by`] reports when a fold holds every row.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct NothingToTrain;
+
+/// The workspace's one cross-fitting loop: for every fold `f` of `folds` (values `0..k`),
+/// `fit_predict(train, test)` fits on the rows not in `f` and returns its predictions of
+/// the rows in `f`, in `test` order; folds run in parallel, and the out-of-fold
+/// predictions come back in row order. Empty folds are skipped; a fold holding every row
+/// gives `nothing_to_train(NothingToTrain)`.
+pub fn cross_fit_by<E: Send>(
+    folds: &[usize],
+    fit_predict: impl Fn(&[usize], &[usize]) -> Result<Vec<f64>, E> + Sync,
+    nothing_to_train: impl Fn(NothingToTrain) -> E + Sync,
+) -> Result<Vec<f64>, E> {
+    use rayon::prelude::*;
+    let n = folds.len();
+    let k = folds.iter().max().map_or(0, |m| m + 1);
+    let parts: Vec<(Vec<usize>, Vec<f64>)> = (0..k)
+        .into_par_iter()
+        .map(|f| {
+            let test: Vec<usize> = (0..n).filter(|&i| folds[i] == f).collect();
+            if test.is_empty() {
+                return Ok((test, Vec::new()));
+            }
+            let train: Vec<usize> = (0..n).filter(|&i| folds[i] != f).collect();
+            if train.is_empty() {
+                return Err(nothing_to_train(NothingToTrain));
+            }
+            let p = fit_predict(&train, &test)?;
+            Ok((test, p))
+        })
+        .collect::<Result<_, E>>()?;
+    let mut out = vec![0.0; n];
+    for (idx, p) in parts {
+        for (i, v) in idx.into_iter().zip(p) {
+            out[i] = v;
+        }
+    }
+    Ok(out)
+}
+
+/// Cross-fitting of a [`Regressor`] with a given fold per row (e.g. grouped folds) and
+/// optional weights ([`cross_fit_by`]).
 pub fn cross_fit_with_folds<R: Regressor>(
     reg: &R,
     x: MatRef<'_>,
@@ -64,35 +105,22 @@ pub fn cross_fit_with_folds<R: Regressor>(
             targets: folds.len(),
         });
     }
-    let k = folds.iter().max().map_or(0, |m| m + 1);
-    let mut out = vec![0.0; y.len()];
-    for f in 0..k {
-        let test: Vec<usize> = (0..y.len()).filter(|&i| folds[i] == f).collect();
-        if test.is_empty() {
-            continue;
-        }
-        let train: Vec<usize> = (0..y.len()).filter(|&i| folds[i] != f).collect();
-        if train.is_empty() {
-            return Err(FitError::Config(
-                "a fold contains every row: nothing left to train on".into(),
-            ));
-        }
-        let xt = x.select_rows(&train);
-        let yt: Vec<f64> = train.iter().map(|&i| y[i]).collect();
-        let model = match weights {
-            None => reg.fit(xt.as_ref(), &yt)?,
-            Some(w) => {
-                let wt: Vec<f64> = train.iter().map(|&i| w[i]).collect();
-                reg.fit_weighted(xt.as_ref(), &yt, &wt)?
-            }
-        };
-        let xp = x.select_rows(&test);
-        let pred = model.predict(xp.as_ref());
-        for (&i, p) in test.iter().zip(pred) {
-            out[i] = p;
-        }
-    }
-    Ok(out)
+    cross_fit_by(
+        folds,
+        |train, test| {
+            let xt = x.select_rows(train);
+            let yt: Vec<f64> = train.iter().map(|&i| y[i]).collect();
+            let model = match weights {
+                None => reg.fit(xt.as_ref(), &yt)?,
+                Some(w) => {
+                    let wt: Vec<f64> = train.iter().map(|&i| w[i]).collect();
+                    reg.fit_weighted(xt.as_ref(), &yt, &wt)?
+                }
+            };
+            Ok(model.predict(x.select_rows(test).as_ref()))
+        },
+        |_| FitError::Config("a fold contains every row: nothing left to train on".into()),
+    )
 }
 
 #[cfg(test)]

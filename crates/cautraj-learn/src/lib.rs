@@ -62,7 +62,9 @@ pub mod tree;
 
 pub use cautraj_core::{FitError, Mat, MatRef, Predict, Regressor};
 pub use config::{AnyModel, ModelConfig, ModelKind, fit_model, fit_predict};
-pub use crossfit::{CrossFit, cross_fit, cross_fit_with_folds, kfold_assignment};
+pub use crossfit::{
+    CrossFit, NothingToTrain, cross_fit, cross_fit_by, cross_fit_with_folds, kfold_assignment,
+};
 pub use forest::{Forest, ForestParams, Sampling};
 pub use gbm::{EarlyStopping, GbmModel, GbmParams, GradientBoosting};
 pub use rf::{RandomForest, RfModel, RfParams};
