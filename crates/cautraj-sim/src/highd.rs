@@ -16,9 +16,10 @@ pub const TRACKS_META_HEADER: &str = "id,width,height,initialFrame,finalFrame,nu
 /// Header of `XX_tracks.csv` (25 columns).
 pub const TRACKS_HEADER: &str = "frame,id,x,y,width,height,xVelocity,yVelocity,xAcceleration,yAcceleration,frontSightDistance,backSightDistance,dhw,thw,ttc,precedingXVelocity,precedingId,followingId,leftPrecedingId,leftAlongsideId,leftFollowingId,rightPrecedingId,rightAlongsideId,rightFollowingId,laneId";
 
-/// The contents of one recording's files.
+/// The contents of one recording's highD files as text (the ingest crate's `HighdFiles` holds
+/// the paths of such files).
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct HighdFiles {
+pub struct HighdTexts {
     pub recording_meta: String,
     pub tracks_meta: String,
     pub tracks: String,
@@ -92,7 +93,7 @@ fn markings(m: &[f64]) -> String {
 }
 
 /// Builds the three highD tables and the lane-change log in memory.
-pub fn to_highd_files(rec_id: u32, sim: &SimOutput) -> Result<HighdFiles, SimError> {
+pub fn to_highd_files(rec_id: u32, sim: &SimOutput) -> Result<HighdTexts, SimError> {
     let cfg = &sim.config;
     let fr = sim.frame_rate as f64;
     let total_dist: f64 = sim.tracks.iter().map(|t| t.traveled_distance()).sum();
@@ -206,7 +207,7 @@ pub fn to_highd_files(rec_id: u32, sim: &SimOutput) -> Result<HighdFiles, SimErr
         }
     }
     let lane_changes_json = serde_json::to_string_pretty(&sim.lane_changes)?;
-    Ok(HighdFiles {
+    Ok(HighdTexts {
         recording_meta: rm,
         tracks_meta: tm,
         tracks: tr,

@@ -70,7 +70,7 @@ pub use closed_loop::{
 pub use config::{ClassConfig, Dist, SimConfig};
 pub use exid::{ExidFiles, ExidLayout, to_exid_files, write_exid};
 pub use highd::{
-    HighdFiles, SimulationRecord, resimulate, simulated_recordings, to_highd_files, write_highd,
+    HighdTexts, SimulationRecord, resimulate, simulated_recordings, to_highd_files, write_highd,
 };
 pub use intervene::{
     InterventionRequest, PairMeasurement, Treatment, TrueEffect, intervene, intervene_batch,
