@@ -1,6 +1,12 @@
-//! `cargo xtask reproduce [ARGS]`: builds the `cautraj` binary in release mode and runs
+//! `cargo xtask reproduce [--release] [ARGS]`: builds the `cautraj` binary and runs
 //! `cautraj reproduce ARGS` (see `cautraj reproduce --help`). The xtask holds no pipeline
-//! logic of its own; it only saves the user from remembering the release build.
+//! logic of its own; it only saves the user from remembering the build.
+//!
+//! The binary is the dev profile's by default: the workspace builds its own crates at
+//! opt-level 2 there, so the reproduction runs as fast as in release (and writes the same
+//! `summary.json`), while the first build from a fresh target folder skips optimising
+//! polars, by far the longest part of a release build; it also shares its artifacts with
+//! `cargo test`. `--release` builds and runs the release binary instead.
 
 use std::path::PathBuf;
 use std::process::{Command, ExitCode};
@@ -17,16 +23,21 @@ fn workspace_root() -> PathBuf {
 fn run() -> Result<()> {
     let mut args = std::env::args().skip(1);
     let task = args.next().unwrap_or_default();
-    let rest: Vec<String> = args.collect();
+    let mut rest: Vec<String> = args.collect();
     match task.as_str() {
         "reproduce" => {
+            let release = rest.iter().any(|a| a == "--release");
+            rest.retain(|a| a != "--release");
             let root = workspace_root();
             let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
             let t0 = std::time::Instant::now();
             let mut build = Command::new(&cargo);
             build
                 .current_dir(&root)
-                .args(["build", "--release", "--package", "cautraj"]);
+                .args(["build", "--package", "cautraj"]);
+            if release {
+                build.arg("--release");
+            }
             // `cargo run` gave this process the xtask package's CARGO_PKG_* and manifest
             // variables; some build scripts (ring's) rerun when those differ, which would
             // rebuild half of the release tree whenever `cargo build --release` from a shell
@@ -38,16 +49,18 @@ fn run() -> Result<()> {
             }
             let status = build.status().context("cannot run cargo")?;
             if !status.success() {
-                bail!("release build of cautraj failed");
+                bail!("build of cautraj failed");
             }
+            let profile = if release { "release" } else { "debug" };
             eprintln!(
-                "xtask: release build ready in {:.1} s",
+                "xtask: {} build ready in {:.1} s",
+                if release { "release" } else { "dev-profile" },
                 t0.elapsed().as_secs_f64()
             );
             let target = std::env::var_os("CARGO_TARGET_DIR")
                 .map(PathBuf::from)
                 .unwrap_or_else(|| root.join("target"));
-            let bin = target.join("release").join("cautraj");
+            let bin = target.join(profile).join("cautraj");
             let status = Command::new(&bin)
                 .current_dir(&root)
                 .arg("reproduce")
@@ -61,7 +74,7 @@ fn run() -> Result<()> {
         }
         "" | "help" | "--help" | "-h" => {
             println!(
-                "usage: cargo xtask reproduce [--data sim|highd:DIR|citysim:DIR|ngsim:FILE|exid:DIR] [--out DIR] [--quick] [--seed S]"
+                "usage: cargo xtask reproduce [--release] [--data sim|highd:DIR|citysim:DIR|ngsim:FILE|exid:DIR] [--out DIR] [--quick] [--seed S] (see `cautraj reproduce --help`)"
             );
             Ok(())
         }
