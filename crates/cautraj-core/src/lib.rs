@@ -62,7 +62,7 @@ pub use lane_change::{
 };
 pub use learn::{FitError, Predict, Regressor};
 pub use matrix::{Mat, MatRef, ShapeError};
-pub use plan::{Plan, PlanError, PlanStep, Planner, Scenario, SvTrajectory};
+pub use plan::{Plan, PlanError, PlanStep, Planner, Scenario, SolverStats, SvTrajectory};
 pub use risk::InteractionRisk;
 pub use source::{ReadUnit, SourceError, SourceUnit, TrajectorySource};
 pub use table::{FeatureTable, TableError};

@@ -64,6 +64,22 @@ pub struct Plan {
     pub steps: Vec<PlanStep>,
     /// Steps where the solver failed and the previous plan was shifted instead.
     pub fallbacks: usize,
+    /// What the solver did, for a planner that solves optimisation problems (`None` for a
+    /// closed-form one), so that a caller going through [`Planner`] keeps the statistics.
+    #[serde(default)]
+    pub solver: Option<SolverStats>,
+}
+
+/// Solver statistics of one plan; deterministic (no wall times), so equal scenarios give
+/// equal plans, statistics included.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct SolverStats {
+    /// Optimisation problems solved.
+    pub solves: usize,
+    /// Mean solver iterations per problem.
+    pub iterations_mean: f64,
+    /// Steps whose solution needed a positive slack (a softened constraint).
+    pub slack_steps: usize,
 }
 
 /// Baseline and causal-prior planners.

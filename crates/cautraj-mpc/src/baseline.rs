@@ -443,6 +443,11 @@ impl BaselineMpc {
             Plan {
                 steps,
                 fallbacks: stats.fallbacks,
+                solver: Some(cautraj_core::SolverStats {
+                    solves: stats.qp_solves,
+                    iterations_mean: stats.iterations_mean,
+                    slack_steps: stats.slack_steps,
+                }),
             },
             rows,
             stats,
@@ -494,8 +499,11 @@ mod tests {
         assert!(p.steps.windows(2).all(|w| w[1].x > w[0].x));
         // the plan follows the reference within a lane width
         assert!(out.reference.len() > 2);
-        // Planner trait gives the same plan
+        // Planner trait gives the same plan, with the solver's statistics
         assert_eq!(planner.plan(&scenario()).unwrap(), out.plan);
+        let solver = out.plan.solver.expect("an MPC reports its solves");
+        assert_eq!(solver.solves, out.stats.qp_solves);
+        assert!(solver.solves >= 30 && solver.iterations_mean > 0.0);
         // and its prefix is exactly the plan's first steps
         for n in [1, 2, 7, 30, 40] {
             let pre = planner.plan_prefix(&scenario(), n).unwrap();

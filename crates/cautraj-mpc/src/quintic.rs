@@ -95,6 +95,7 @@ fn sample(scenario: &Scenario, lon: &Profile, lat: &Profile, wheelbase: f64) -> 
     Plan {
         steps,
         fallbacks: 0,
+        solver: None,
     }
 }
 

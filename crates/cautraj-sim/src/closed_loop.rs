@@ -1774,6 +1774,7 @@ mod tests {
         let plan = Plan {
             steps: steps.to_vec(),
             fallbacks: 0,
+            solver: None,
         };
         let like = st(0.0, 0.0, 0.0, 0.0, 0.0);
         // the box centre's velocity, not the planner's own v and phi

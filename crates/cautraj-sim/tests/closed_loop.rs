@@ -188,6 +188,7 @@ impl Planner for HumanPlanner {
         Ok(Plan {
             steps,
             fallbacks: 0,
+            solver: None,
         })
     }
 }
@@ -236,6 +237,7 @@ impl Planner for Scripted {
         Ok(Plan {
             steps,
             fallbacks: 0,
+            solver: None,
         })
     }
 }
