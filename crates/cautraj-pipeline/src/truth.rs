@@ -14,7 +14,7 @@ use cautraj_core::table::TABLE2_COLUMNS;
 use cautraj_core::{CaseId, FeatureTable, InteractionRisk, LaneChange};
 use cautraj_ingest::{Aggregate, ExtractConfig, extract_recording, feature_table};
 use cautraj_sim::{
-    LaneChangeLogEntry, SimOutput, Treatment, measure_interventions, resimulate,
+    LaneChangeLogEntry, SimOutput, Treatment, measure_interventions_one_side, resimulate,
     simulated_recordings, to_recording,
 };
 
@@ -175,8 +175,11 @@ pub fn recording_truth(
         .iter()
         .partition(|t| matches!(t, Treatment::LongSpeed(_)));
     let every = cautraj_sim::recording::DECIMATION;
-    let mut pairs = measure_interventions(baseline, &log_idx, &long, delta.long, every, measure);
-    pairs.extend(measure_interventions(
+    // re-runs of the intervened carriageway only: `measure` reads the tracks, which they
+    // hold exactly as full re-runs do
+    let mut pairs =
+        measure_interventions_one_side(baseline, &log_idx, &long, delta.long, every, measure);
+    pairs.extend(measure_interventions_one_side(
         baseline, &log_idx, &lat, delta.lat, every, measure,
     ));
     let mut out = vec![vec![None; treatments.len()]; ids.len()];

@@ -93,6 +93,8 @@ const POST_FRAMES: i64 = 3 * FRAME_RATE as i64;
 struct Plan {
     window_start: i64,
     horizon: i64,
+    /// Carriageway (0-based driving direction) of the intervened vehicle.
+    dir: usize,
     actions: Vec<Action>,
 }
 
@@ -154,6 +156,7 @@ fn plan(
     Ok(Plan {
         window_start,
         horizon,
+        dir: (track.driving_direction as usize).saturating_sub(1),
         actions: vec![Action {
             frame: ts,
             idx: track.index,
@@ -196,16 +199,26 @@ impl Plan {
 /// Re-runs `plan` from `w`, the world just before `plan.window_start` or, cheaper, just
 /// before [`Plan::first_changed_frame`]; in that case the window's rows before that frame
 /// are copied from the baseline, which a re-run repeats bit for bit (tested).
+///
+/// With `one_side`, only the intervened vehicle's carriageway is simulated
+/// ([`World::keep_direction`]) and the other side's rows are copied from the baseline, which
+/// the full re-run repeats bit for bit (the sides are independent; tested): the same rows
+/// for about half the work. The lane-change log then covers the intervened side only.
 fn rerun(
     mut w: World,
     plan: &Plan,
     baseline: &SimOutput,
     ids: &Ids,
     every: u32,
+    one_side: bool,
 ) -> Result<SimOutput, SimError> {
     let mut rec = Recorder::new(plan.window_start, plan.horizon).every(every);
     if w.frame + 1 > plan.window_start {
         rec.prefill(baseline, w.frame, &ids.internal);
+    }
+    if one_side {
+        rec.fill_other_side(baseline, w.frame, plan.dir, &ids.internal);
+        w.keep_direction(plan.dir);
     }
     while w.frame < plan.horizon {
         w.step(&plan.actions)?;
@@ -235,7 +248,7 @@ pub fn intervene(
 ) -> Result<SimOutput, SimError> {
     let p = plan(baseline, case, treatment, delta)?;
     let w = world_before(baseline, p.first_changed_frame())?;
-    rerun(w, &p, baseline, &id_map(baseline), 1)
+    rerun(w, &p, baseline, &id_map(baseline), 1, false)
 }
 
 /// Many interventions on one baseline: one pass to take all snapshots, then the short
@@ -256,6 +269,27 @@ pub fn intervene_batch_every(
     baseline: &SimOutput,
     requests: &[InterventionRequest],
     every: u32,
+) -> Vec<Result<SimOutput, SimError>> {
+    batch_impl(baseline, requests, every, false)
+}
+
+/// [`intervene_batch_every`] simulating only the intervened vehicle's carriageway: every
+/// output holds the same tracks and rows (the other side's copied from the baseline, which
+/// a full re-run repeats exactly because the two sides never interact), at about half the
+/// cost; only the outputs' own lane-change logs are restricted to the intervened side.
+pub fn intervene_batch_one_side(
+    baseline: &SimOutput,
+    requests: &[InterventionRequest],
+    every: u32,
+) -> Vec<Result<SimOutput, SimError>> {
+    batch_impl(baseline, requests, every, true)
+}
+
+fn batch_impl(
+    baseline: &SimOutput,
+    requests: &[InterventionRequest],
+    every: u32,
+    one_side: bool,
 ) -> Vec<Result<SimOutput, SimError>> {
     let plans: Vec<Result<Plan, SimError>> = requests
         .iter()
@@ -303,7 +337,7 @@ pub fn intervene_batch_every(
                 .ok_or_else(|| {
                     SimError::NotApplicable(failure.clone().unwrap_or_else(|| "no snapshot".into()))
                 })?;
-            rerun(w, &p, baseline, &ids, every)
+            rerun(w, &p, baseline, &ids, every, one_side)
         })
         .collect()
 }
@@ -427,6 +461,41 @@ where
     M: Send,
     F: Fn(&SimOutput, &LaneChangeLogEntry, Treatment) -> Option<M> + Sync,
 {
+    measure_impl(baseline, cases, treatments, delta, every, false, measure)
+}
+
+/// [`measure_interventions`] on re-runs of the intervened carriageway only
+/// ([`intervene_batch_one_side`]): the windows `measure` gets hold the same tracks and rows,
+/// so a `measure` that reads the tracks (not the windows' own lane-change logs, which cover
+/// the intervened side only) gives the same results at about half the cost.
+pub fn measure_interventions_one_side<M, F>(
+    baseline: &SimOutput,
+    cases: &[usize],
+    treatments: &[Treatment],
+    delta: f64,
+    every: u32,
+    measure: F,
+) -> Vec<PairMeasurement<M>>
+where
+    M: Send,
+    F: Fn(&SimOutput, &LaneChangeLogEntry, Treatment) -> Option<M> + Sync,
+{
+    measure_impl(baseline, cases, treatments, delta, every, true, measure)
+}
+
+fn measure_impl<M, F>(
+    baseline: &SimOutput,
+    cases: &[usize],
+    treatments: &[Treatment],
+    delta: f64,
+    every: u32,
+    one_side: bool,
+    measure: F,
+) -> Vec<PairMeasurement<M>>
+where
+    M: Send,
+    F: Fn(&SimOutput, &LaneChangeLogEntry, Treatment) -> Option<M> + Sync,
+{
     if !(delta.is_finite() && delta > 0.0) {
         return Vec::new();
     }
@@ -442,7 +511,7 @@ where
             }
         }
     }
-    let runs = intervene_batch_every(baseline, &reqs, every);
+    let runs = batch_impl(baseline, &reqs, every, one_side);
     let mut ms: Vec<Option<M>> = runs
         .par_iter()
         .zip(reqs.par_iter())
@@ -629,6 +698,7 @@ mod tests {
                     &b,
                     &id_map(&b),
                     every,
+                    false,
                 )
                 .unwrap();
                 let spliced = rerun(
@@ -637,6 +707,7 @@ mod tests {
                     &b,
                     &id_map(&b),
                     every,
+                    false,
                 )
                 .unwrap();
                 assert_eq!(full.tracks, spliced.tracks, "{t:?} every {every}");
@@ -665,7 +736,7 @@ mod tests {
         let mut p = plan(&b, &case, Treatment::LongSpeed(Role::Lc), 1.0).unwrap();
         p.actions[0].idx = other.index;
         let w = world_before(&b, p.window_start).unwrap();
-        let r = rerun(w, &p, &b, &id_map(&b), 1).unwrap();
+        let r = rerun(w, &p, &b, &id_map(&b), 1, false).unwrap();
         for id in [case.vehicle, case.fo, case.ft, case.bt] {
             let got: Vec<_> = r.track(id).unwrap().rows.clone();
             let want: Vec<_> = b
@@ -746,6 +817,74 @@ mod tests {
             );
         }
         assert!(true_effects(&b, &[k], &t, 0.0, gap_outcome).is_empty());
+    }
+
+    #[test]
+    fn one_side_reruns_hold_the_rows_of_full_reruns() {
+        for behaviour in crate::DriverBehaviour::ALL {
+            let cfg = SimConfig {
+                duration_s: 180.0,
+                warmup_s: 40.0,
+                behaviour,
+                ..SimConfig::default()
+            };
+            let b = crate::simulate(&cfg, 11).unwrap();
+            let reqs: Vec<InterventionRequest> = b
+                .lane_changes
+                .iter()
+                .enumerate()
+                .filter(|(_, c)| c.fo != 0 && c.ft != 0 && c.bt != 0)
+                .fold(Vec::new(), |mut v: Vec<(usize, &LaneChangeLogEntry)>, x| {
+                    // three cases per side
+                    let side = x.1.driving_direction;
+                    if v.iter()
+                        .filter(|(_, c)| c.driving_direction == side)
+                        .count()
+                        < 3
+                    {
+                        v.push(x);
+                    }
+                    v
+                })
+                .into_iter()
+                .flat_map(|(case, _)| {
+                    [
+                        (Treatment::LongSpeed(Role::Bt), 0.5),
+                        (Treatment::LongSpeed(Role::Lc), -0.5),
+                        (Treatment::LatSpeed(Role::Lc), 0.1),
+                        (Treatment::LatSpeed(Role::Ft), -0.1),
+                    ]
+                    .map(|(treatment, delta)| InterventionRequest {
+                        case,
+                        treatment,
+                        delta,
+                    })
+                })
+                .collect();
+            assert!(reqs.len() >= 8, "{behaviour:?}: too few cases");
+            let dirs: std::collections::BTreeSet<u8> = reqs
+                .iter()
+                .map(|r| b.lane_changes[r.case].driving_direction)
+                .collect();
+            assert_eq!(dirs.len(), 2, "{behaviour:?}: both sides intervened");
+            for every in [1, crate::recording::DECIMATION] {
+                let full = intervene_batch_every(&b, &reqs, every);
+                let one = intervene_batch_one_side(&b, &reqs, every);
+                for (q, (f, o)) in reqs.iter().zip(full.iter().zip(&one)) {
+                    let (f, o) = (f.as_ref().unwrap(), o.as_ref().unwrap());
+                    assert_eq!(f.tracks, o.tracks, "{behaviour:?} {q:?} every {every}");
+                    assert_eq!((f.first_frame, f.last_frame), (o.first_frame, o.last_frame));
+                    let side = b.lane_changes[q.case].driving_direction;
+                    let own: Vec<_> = f
+                        .lane_changes
+                        .iter()
+                        .filter(|e| e.driving_direction == side)
+                        .cloned()
+                        .collect();
+                    assert_eq!(own, o.lane_changes);
+                }
+            }
+        }
     }
 
     #[test]

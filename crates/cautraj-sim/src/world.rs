@@ -184,6 +184,8 @@ pub(crate) struct World {
     /// Per vehicle, the target of the lateral rate multiplier (reactive behaviour; NaN:
     /// none).
     hes: Vec<f64>,
+    /// When set, only this carriageway is simulated ([`World::keep_direction`]).
+    only_dir: Option<usize>,
 }
 
 fn normal(rng: &mut ChaCha8Rng) -> f64 {
@@ -258,7 +260,24 @@ impl World {
             lists: vec![Vec::new(); 2 * cfg.lanes],
             acc: Vec::new(),
             hes: Vec::new(),
+            only_dir: None,
         })
+    }
+
+    /// Drops every vehicle (on the road and queued) of the other carriageway and spawns
+    /// none there from now on. The carriageways never interact (neighbour lists, MOBIL,
+    /// the reactive drivers, spawning and the collision check are all per direction, and
+    /// every vehicle draws from its own random stream), so the vehicles of `dir` then move
+    /// exactly as in the full world: what a re-run of an intervention on that side needs.
+    pub fn keep_direction(&mut self, dir: usize) {
+        self.vehicles.retain(|v| v.dir == dir);
+        let n = self.cfg.lanes;
+        for (q, queue) in self.queues.iter_mut().enumerate() {
+            if q / n != dir {
+                queue.clear();
+            }
+        }
+        self.only_dir = Some(dir);
     }
 
     /// Creates the vehicle of arrival `idx` from its own random stream.
@@ -918,8 +937,10 @@ impl World {
         while self.next_arrival < self.arrivals.len() && self.arrivals[self.next_arrival].frame <= f
         {
             let a = self.arrivals[self.next_arrival];
-            let v = self.make_vehicle(self.next_arrival);
-            self.queues[a.dir * self.cfg.lanes + a.lane].push_back(v);
+            if self.only_dir.is_none_or(|d| d == a.dir) {
+                let v = self.make_vehicle(self.next_arrival);
+                self.queues[a.dir * self.cfg.lanes + a.lane].push_back(v);
+            }
             self.next_arrival += 1;
         }
         let n = self.cfg.lanes;
@@ -1032,9 +1053,39 @@ impl Recorder {
     /// intervention, so it only has to simulate from there on.
     /// `internal` maps the baseline's highD ids to internal ids (`index + 1`).
     pub fn prefill(&mut self, baseline: &SimOutput, until: i64, internal: &HashMap<u32, u32>) {
-        let from = self.from.max(1);
+        self.copy_rows(baseline, self.from.max(1), until, None, internal);
+    }
+
+    /// Copies the baseline's rows of the carriageway other than `dir` (0-based) for the
+    /// frames after `after` up to the end of the window: a re-run that simulates only
+    /// `dir` ([`World::keep_direction`]) gets the other side as the full re-run records it,
+    /// which is the baseline's (the sides are independent).
+    pub fn fill_other_side(
+        &mut self,
+        baseline: &SimOutput,
+        after: i64,
+        dir: usize,
+        internal: &HashMap<u32, u32>,
+    ) {
+        let from = self.from.max(1).max(after + 1);
+        self.copy_rows(baseline, from, self.to, Some(dir), internal);
+    }
+
+    /// The rows of `baseline` for the frames `from..=until` that this recorder keeps, of
+    /// every track (`skip_dir = None`) or of those not driving in direction `skip_dir`.
+    fn copy_rows(
+        &mut self,
+        baseline: &SimOutput,
+        from: i64,
+        until: i64,
+        skip_dir: Option<usize>,
+        internal: &HashMap<u32, u32>,
+    ) {
         for t in &baseline.tracks {
             if (t.final_frame() as i64) < from || (t.initial_frame() as i64) > until {
+                continue;
+            }
+            if skip_dir.is_some_and(|d| t.driving_direction as usize == d + 1) {
                 continue;
             }
             let idx = t.index as usize;
@@ -1320,6 +1371,10 @@ pub(crate) fn finalize(
     merged.sort_by(f64::total_cmp);
     let mut log = Vec::new();
     for lc in &w.lcs {
+        // a re-run of one carriageway logs that side only
+        if w.only_dir.is_some_and(|d| lc.dir != d) {
+            continue;
+        }
         let Some(&ti) = by_index.get(&lc.idx) else {
             continue;
         };
