@@ -358,8 +358,31 @@ impl BaselineMpc {
         extra: Option<&'a mut ExtraCostFn<'a>>,
         steps: usize,
     ) -> Result<BaselineOutcome, MpcError> {
+        self.mpc_config(scenario)?;
+        let path = self.reference_for(scenario)?;
+        self.plan_first_on(scenario, &path, extra, steps)
+    }
+
+    /// The potential-field reference path this planner tracks in `scenario`: it depends
+    /// on the scenario, the reference configuration and the field only, so planners that
+    /// differ in their costs (e.g. eq. 41's weights) can share it through
+    /// [`Self::plan_first_on`].
+    pub fn reference_for(&self, scenario: &Scenario) -> Result<ReferencePath, MpcError> {
+        reference_path(scenario, &self.config.reference, &self.field)
+    }
+
+    /// [`Self::plan_first`] tracking `path`, which must be [`Self::reference_for`] of
+    /// `scenario` (of this planner or one with the same reference configuration and field)
+    /// for the same plan.
+    pub fn plan_first_on<'a>(
+        &self,
+        scenario: &Scenario,
+        path: &ReferencePath,
+        extra: Option<&'a mut ExtraCostFn<'a>>,
+        steps: usize,
+    ) -> Result<BaselineOutcome, MpcError> {
         let cfg = self.mpc_config(scenario)?;
-        let path = reference_path(scenario, &self.config.reference, &self.field)?;
+        let path = path.clone();
         let knots: Vec<[f64; 5]> = path
             .knots()
             .iter()

@@ -4,7 +4,7 @@
 //! terms change, same solver path).
 
 use cautraj_core::{Plan, PlanError, Planner, Scenario, SvTrajectory, VehicleState};
-use cautraj_mpc::reference::state_at;
+use cautraj_mpc::reference::{ReferencePath, state_at};
 use cautraj_mpc::{BaselineConfig, BaselineMpc, BaselineOutcome, ExtraStateCost, State};
 use serde::{Deserialize, Serialize};
 
@@ -197,15 +197,40 @@ impl CausalMpc {
         scenario: &Scenario,
         steps: usize,
     ) -> Result<BaselineOutcome, PriorError> {
+        self.baseline.mpc_config(scenario)?;
+        let path = self.baseline.reference_for(scenario)?;
+        self.plan_first_on(scenario, &path, steps)
+    }
+
+    /// [`Self::plan_detailed`] tracking `path`, which must be the baseline's
+    /// [`BaselineMpc::reference_for`] of `scenario`: the reference path does not depend on
+    /// the eq. 41 weights, so the plans of one problem under many weights (a gain search,
+    /// the arms of an experiment) can share it.
+    pub fn plan_detailed_on(
+        &self,
+        scenario: &Scenario,
+        path: &ReferencePath,
+    ) -> Result<BaselineOutcome, PriorError> {
+        self.plan_first_on(scenario, path, scenario.steps)
+    }
+
+    fn plan_first_on(
+        &self,
+        scenario: &Scenario,
+        path: &ReferencePath,
+        steps: usize,
+    ) -> Result<BaselineOutcome, PriorError> {
         if self.weights.is_zero() {
-            return Ok(self.baseline.plan_first(scenario, None, steps)?);
+            return Ok(self.baseline.plan_first_on(scenario, path, None, steps)?);
         }
         let cfg = self.baseline.mpc_config(scenario)?;
         let half = 0.5 * cfg.wheelbase;
         let mut hook = |_k: usize, t: f64, s: &State, h: usize, dt: f64| {
             self.stage_costs(scenario, half, t, s, h, dt)
         };
-        Ok(self.baseline.plan_first(scenario, Some(&mut hook), steps)?)
+        Ok(self
+            .baseline
+            .plan_first_on(scenario, path, Some(&mut hook), steps)?)
     }
 }
 
@@ -256,6 +281,42 @@ mod tests {
         let hooked = c.baseline.plan_with_extra(&s, Some(&mut hook)).unwrap();
         assert_eq!(hooked.plan, base.plan);
         assert_eq!(hooked.rows, base.rows);
+    }
+
+    #[test]
+    fn a_shared_reference_path_gives_the_same_plans() {
+        let s = scenario();
+        let zero = CausalMpc::new(CausalConfig::default(), SvWeights::zero()).unwrap();
+        let path = zero.baseline.reference_for(&s).unwrap();
+        for (target, w) in [
+            (TargetMode::SafeGap, SvWeights::zero()),
+            (
+                TargetMode::SafeGap,
+                SvWeights::from_theta([1.0, 2.0, 3.0], 0.01, 0.3),
+            ),
+            (
+                TargetMode::Literal,
+                SvWeights::from_theta([1.0, 2.0, 3.0], 0.01, 0.3),
+            ),
+        ] {
+            let c = CausalMpc::new(
+                CausalConfig {
+                    target,
+                    ..CausalConfig::default()
+                },
+                w,
+            )
+            .unwrap();
+            // (the statistics hold wall times)
+            let (a, b) = (
+                c.plan_detailed_on(&s, &path).unwrap(),
+                c.plan_detailed(&s).unwrap(),
+            );
+            assert_eq!(a.plan, b.plan);
+            assert_eq!(a.rows, b.rows);
+            assert_eq!(a.reference, b.reference);
+            assert_eq!(a.stats.fallbacks, b.stats.fallbacks);
+        }
     }
 
     #[test]

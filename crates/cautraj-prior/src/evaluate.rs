@@ -13,7 +13,7 @@ use std::time::Instant;
 use cautraj_core::{
     CaseId, FeatureTable, InteractionRisk, LaneChange, Plan, Planner, VehicleState,
 };
-use cautraj_mpc::reference::boxes_may_overlap;
+use cautraj_mpc::reference::{ReferencePath, boxes_may_overlap};
 pub use cautraj_mpc::{CaseWindow, WindowEnd};
 use cautraj_mpc::{LaneKeeping, QuinticPlanner, case_window};
 use cautraj_risk::InteractionStrength;
@@ -1134,6 +1134,99 @@ pub fn search_gains(
     causal_cfg: &CausalConfig,
     grid: &GainGrid,
 ) -> Result<GainSearch, PriorError> {
+    let mut v = search_gains_configs(windows, std::slice::from_ref(causal_cfg), grid)?;
+    v.pop()
+        .ok_or_else(|| PriorError::Config("no planner configuration".into()))
+}
+
+/// [`search_gains`] for several planner configurations on the same problems, one search
+/// each, equal to separate calls. Where `α0 = 0` the position terms are off and the
+/// target does not enter the problem, so configurations that differ only in their
+/// `target` share those grid points' plans.
+pub fn search_gains_configs(
+    windows: &[Option<(CaseWindow, [f64; 3])>],
+    causal_cfgs: &[CausalConfig],
+    grid: &GainGrid,
+) -> Result<Vec<GainSearch>, PriorError> {
+    check_grid(grid)?;
+    let planners: Vec<CausalMpc> = causal_cfgs
+        .iter()
+        .map(|c| CausalMpc::new(c.clone(), SvWeights::zero()))
+        .collect::<Result<_, _>>()?;
+    let points: Vec<(usize, usize)> = (0..grid.alpha0.len())
+        .flat_map(|a| (0..grid.beta0.len()).map(move |b| (a, b)))
+        .collect();
+    // per (configuration, point): the job whose plans it takes (itself unless an earlier
+    // configuration plans the same problems)
+    let same_but_target = |j: usize, k: usize| {
+        CausalConfig {
+            target: causal_cfgs[k].target,
+            ..causal_cfgs[j].clone()
+        } == causal_cfgs[k]
+    };
+    let mut jobs: Vec<(usize, usize)> = Vec::new();
+    let mut source: Vec<usize> = Vec::with_capacity(causal_cfgs.len() * points.len());
+    for k in 0..causal_cfgs.len() {
+        for (pi, &(a, _)) in points.iter().enumerate() {
+            let shared = (grid.alpha0[a] == 0.0)
+                .then(|| (0..k).find(|&j| same_but_target(j, k)))
+                .flatten();
+            match shared {
+                Some(j) => source.push(source[j * points.len() + pi]),
+                None => {
+                    source.push(jobs.len());
+                    jobs.push((k, pi));
+                }
+            }
+        }
+    }
+    // the reference path of every window, once per distinct baseline planner: it does not
+    // depend on the weights
+    let mut path_set: Vec<usize> = Vec::with_capacity(planners.len());
+    let mut paths: Vec<Vec<Option<ReferencePath>>> = Vec::new();
+    for (k, p) in planners.iter().enumerate() {
+        match (0..k).find(|&j| planners[j].baseline == p.baseline) {
+            Some(j) => path_set.push(path_set[j]),
+            None => {
+                path_set.push(paths.len());
+                paths.push(
+                    windows
+                        .par_iter()
+                        .map(|w| {
+                            let (win, _) = w.as_ref()?;
+                            p.baseline.reference_for(&win.scenario).ok()
+                        })
+                        .collect(),
+                );
+            }
+        }
+    }
+    // per job, per case: mean position deviation (None on failure)
+    let devs: Vec<Vec<Option<f64>>> = jobs
+        .par_iter()
+        .map(|&(k, pi)| {
+            let (a, b) = points[pi];
+            grid_point_deviations(
+                windows,
+                &paths[path_set[k]],
+                &planners[k],
+                grid.alpha0[a],
+                grid.beta0[b],
+            )
+        })
+        .collect();
+    (0..causal_cfgs.len())
+        .map(|k| {
+            let d: Vec<&Vec<Option<f64>>> = (0..points.len())
+                .map(|pi| &devs[source[k * points.len() + pi]])
+                .collect();
+            summarise_search(windows.len(), &points, &d, grid)
+        })
+        .collect()
+}
+
+/// Validates the grid of [`search_gains`].
+fn check_grid(grid: &GainGrid) -> Result<(), PriorError> {
     if grid.alpha0.is_empty()
         || grid.beta0.is_empty()
         || grid
@@ -1151,37 +1244,53 @@ pub fn search_gains(
             "min_improvement_se must be finite and >= 0".into(),
         ));
     }
-    let causal = CausalMpc::new(causal_cfg.clone(), SvWeights::zero())?;
-    let points: Vec<(usize, usize)> = (0..grid.alpha0.len())
-        .flat_map(|a| (0..grid.beta0.len()).map(move |b| (a, b)))
-        .collect();
-    // per grid point, per case: mean position deviation (None on failure)
-    let devs: Vec<Vec<Option<f64>>> = points
-        .par_iter()
-        .map(|&(a, b)| {
-            windows
-                .iter()
-                .map(|w| {
-                    let (win, th) = w.as_ref()?;
-                    let planner = CausalMpc {
-                        weights: SvWeights::from_theta(*th, grid.alpha0[a], grid.beta0[b]),
-                        ..causal.clone()
-                    };
-                    let p = planner.plan_detailed(&win.scenario).ok()?;
-                    let h = human_trace(&win.human);
-                    let t = plan_trace(&p.plan);
-                    let n = t.len().min(h.len()).max(1);
-                    Some(
-                        (0..t.len().min(h.len()))
-                            .map(|k| (t[k].x - h[k].x).hypot(t[k].y - h[k].y))
-                            .sum::<f64>()
-                            / n as f64,
-                    )
-                })
-                .collect()
+    Ok(())
+}
+
+/// Per case, the mean position deviation from the human trajectory of `causal`'s plan with
+/// the gains `alpha0`, `beta0` along the case's reference path in `paths` (`None` where the
+/// case has no window or path, or the plan fails).
+fn grid_point_deviations(
+    windows: &[Option<(CaseWindow, [f64; 3])>],
+    paths: &[Option<ReferencePath>],
+    causal: &CausalMpc,
+    alpha0: f64,
+    beta0: f64,
+) -> Vec<Option<f64>> {
+    windows
+        .iter()
+        .zip(paths)
+        .map(|(w, path)| {
+            let (win, th) = w.as_ref()?;
+            let planner = CausalMpc {
+                weights: SvWeights::from_theta(*th, alpha0, beta0),
+                ..causal.clone()
+            };
+            let p = planner
+                .plan_detailed_on(&win.scenario, path.as_ref()?)
+                .ok()?;
+            let h = human_trace(&win.human);
+            let t = plan_trace(&p.plan);
+            let n = t.len().min(h.len()).max(1);
+            Some(
+                (0..t.len().min(h.len()))
+                    .map(|k| (t[k].x - h[k].x).hypot(t[k].y - h[k].y))
+                    .sum::<f64>()
+                    / n as f64,
+            )
         })
-        .collect();
-    let ok: Vec<usize> = (0..windows.len())
+        .collect()
+}
+
+/// The search's table, minimum and taken gains from the per-point, per-case deviations
+/// `devs` (in `points` order).
+fn summarise_search(
+    n_windows: usize,
+    points: &[(usize, usize)],
+    devs: &[&Vec<Option<f64>>],
+    grid: &GainGrid,
+) -> Result<GainSearch, PriorError> {
+    let ok: Vec<usize> = (0..n_windows)
         .filter(|&i| devs.iter().all(|d| d[i].is_some()))
         .collect();
     if ok.is_empty() {
@@ -1194,7 +1303,7 @@ pub fn search_gains(
     };
     let mut table_dev = vec![vec![None; grid.beta0.len()]; grid.alpha0.len()];
     let mut best = (f64::INFINITY, 0.0, 0.0);
-    for (p, d) in points.iter().zip(&devs) {
+    for (p, d) in points.iter().zip(devs) {
         let m = mean_of(d);
         table_dev[p.0][p.1] = Some(m);
         if m < best.0 {
@@ -1204,7 +1313,7 @@ pub fn search_gains(
     let base_point = points
         .iter()
         .position(|p| grid.alpha0[p.0] == 0.0 && grid.beta0[p.1] == 0.0);
-    let baseline_deviation = base_point.map(|k| mean_of(&devs[k]));
+    let baseline_deviation = base_point.map(|k| mean_of(devs[k]));
     let grid_minimum = Some((best.1, best.2, best.0));
     let best_point = points
         .iter()

@@ -51,7 +51,7 @@ pub use evaluate::{
     CaseResult, CaseTraces, CaseWindow, EvalConfig, Evaluation, Failures, GainGrid, GainSearch,
     MetricSummary, PLANNERS, PlannerRow, TraceRow, TrajMetrics, WindowEnd, evaluate,
     evaluate_targets, evaluate_with_progress, human_trace, match_rows, metrics, paired_tests,
-    plan_trace, planner_rows, scenario_from_case, search_gains, tune_gains,
+    plan_trace, planner_rows, scenario_from_case, search_gains, search_gains_configs, tune_gains,
 };
 pub use figures::{
     overlay_cases, write_boxplots, write_figures, write_overlay, write_pooled_boxplots,

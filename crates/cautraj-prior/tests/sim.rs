@@ -304,3 +304,43 @@ fn joint_target_evaluation_equals_separate_runs() {
     }
     assert!(evaluate_targets(&cases, Some(&prior), &d.table, &cfg, &[], &|| {}).is_err());
 }
+
+/// Searching several targets at once shares the plans of the α0 = 0 points (where the
+/// target does not enter the problem) and gives exactly the separate searches.
+#[test]
+fn joint_gain_searches_equal_separate_ones() {
+    let d = data();
+    let (prior, _) = train_prior(&d.table, &d.cate, &prior_cfg()).unwrap();
+    let theta = prior.predict_table(&d.table).unwrap();
+    let rows = cautraj_prior::match_rows(&d.cases, &d.table);
+    let windows: Vec<_> = d
+        .cases
+        .iter()
+        .zip(&rows)
+        .take(24)
+        .map(|(lc, r)| {
+            Some((
+                cautraj_mpc::case_window(lc, cautraj_mpc::WindowEnd::Settle).ok()?,
+                theta[(*r)?],
+            ))
+        })
+        .collect();
+    let grid = GainGrid {
+        alpha0: vec![0.0, 0.01],
+        beta0: vec![0.0, 0.3],
+        ..GainGrid::default()
+    };
+    let cfgs: Vec<cautraj_prior::CausalConfig> = [TargetMode::SafeGap, TargetMode::Literal]
+        .map(|target| cautraj_prior::CausalConfig {
+            target,
+            ..Default::default()
+        })
+        .to_vec();
+    let joint = cautraj_prior::search_gains_configs(&windows, &cfgs, &grid).unwrap();
+    assert_eq!(joint.len(), 2);
+    for (c, j) in cfgs.iter().zip(&joint) {
+        assert_eq!(j, &cautraj_prior::search_gains(&windows, c, &grid).unwrap());
+    }
+    // the targets differ where the position terms are on
+    assert_ne!(joint[0].mean_deviation[1], joint[1].mean_deviation[1]);
+}
