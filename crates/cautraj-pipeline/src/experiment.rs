@@ -33,7 +33,7 @@ use cautraj_mpc::{CaseWindow, Information, QuinticPlanner, WindowEnd, case_windo
 use cautraj_prior::{
     CausalMpc, GainGrid, GainSearch, PRIOR_TREATMENTS, PriorConfig, RmseTable, SvWeights,
     TargetMode, TrajMetrics, human_trace, match_rows, metrics, paired_tests, plan_trace,
-    search_gains, train_prior, train_test_split,
+    search_gains_configs, train_prior, train_test_split,
 };
 use cautraj_sim::Treatment;
 use rayon::prelude::*;
@@ -361,15 +361,19 @@ pub fn run_arms(
             &format!("arms: {behaviour}, {}: gain search", info.name()),
             None,
         );
-        let mut searched = Vec::new();
-        for target in [TargetMode::SafeGap, TargetMode::Literal] {
-            let cfg = cautraj_prior::CausalConfig {
+        // both targets in one search: their α0 = 0 points are the same problems
+        let targets = [TargetMode::SafeGap, TargetMode::Literal];
+        let cfgs: Vec<cautraj_prior::CausalConfig> = targets
+            .iter()
+            .map(|&target| cautraj_prior::CausalConfig {
                 target,
                 ..settings.planner.clone()
-            };
-            let s = search_gains(&val_windows, &cfg, &settings.grid)?;
-            searched.push((target, s));
-        }
+            })
+            .collect();
+        let searched: Vec<(TargetMode, GainSearch)> = targets
+            .into_iter()
+            .zip(search_gains_configs(&val_windows, &cfgs, &settings.grid)?)
+            .collect();
         observer.finish();
         let grid_min = |t: TargetMode| {
             searched
@@ -611,11 +615,20 @@ fn plan_case(
             samples,
         }
     };
-    let baseline = base
-        .baseline
-        .plan_detailed(&w.scenario)
-        .ok()
-        .map(|o| measure(&o.plan));
+    // one reference path for every MPC arm: it does not depend on the weights
+    let path = base.baseline.reference_for(&w.scenario).ok();
+    let plan_on = |planner: &CausalMpc| {
+        let p = path.as_ref()?;
+        planner
+            .plan_detailed_on(&w.scenario, p)
+            .ok()
+            .map(|o| measure(&o.plan))
+    };
+    let baseline = plan_on(base);
+    // arms that plan the same problem share one plan (e.g. `tuned` and `grid_min` when the
+    // search takes the grid minimum): same weights and, where the position terms are on,
+    // the same target (without them the target does not enter the problem)
+    let mut done: Vec<(Option<TargetMode>, SvWeights, Option<Measured>)> = Vec::new();
     specs
         .iter()
         .zip(planners)
@@ -637,14 +650,22 @@ fn plan_case(
             if weights.is_zero() {
                 return baseline.clone();
             }
+            let planner = planner.as_ref()?;
+            let key = weights
+                .alpha
+                .iter()
+                .any(|&a| a != 0.0)
+                .then_some(planner.config.target);
+            if let Some((_, _, m)) = done.iter().find(|(t, wt, _)| *t == key && *wt == weights) {
+                return m.clone();
+            }
             let planner = CausalMpc {
                 weights,
-                ..planner.clone()?
+                ..planner.clone()
             };
-            planner
-                .plan_detailed(&w.scenario)
-                .ok()
-                .map(|o| measure(&o.plan))
+            let m = plan_on(&planner);
+            done.push((key, weights, m.clone()));
+            m
         })
         .collect()
 }
