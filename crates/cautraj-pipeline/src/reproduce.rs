@@ -697,7 +697,11 @@ pub fn run(cfg: &ReproduceConfig, observer: &dyn Observer) -> Result<Reproductio
         t0,
     );
     let t0 = Instant::now();
-    let eval_config = EvalConfig::default();
+    // the IS metrics of the evaluation with the data's own risk model, the one of `y`
+    let eval_config = EvalConfig {
+        risk: Some(risk.clone()),
+        ..EvalConfig::default()
+    };
     let grid = GainGrid {
         seed: cfg.seed,
         ..GainGrid::default()

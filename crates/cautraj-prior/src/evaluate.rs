@@ -16,7 +16,7 @@ use cautraj_core::{
 use cautraj_mpc::reference::{ReferencePath, boxes_may_overlap};
 pub use cautraj_mpc::{CaseWindow, WindowEnd};
 use cautraj_mpc::{LaneKeeping, QuinticPlanner, case_window};
-use cautraj_risk::InteractionStrength;
+use cautraj_risk::{AnyField, InteractionStrength};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use statrs::distribution::{Binomial, ContinuousCDF, DiscreteCDF, StudentsT};
@@ -242,6 +242,12 @@ pub struct EvalConfig {
     pub references: bool,
     /// The quintic reference planner.
     pub quintic: QuinticPlanner,
+    /// The interaction-strength model of the IS metrics, for the human and every planner:
+    /// the data's own, the one its `y` was computed with, so that the metrics and `y`
+    /// agree (`None`: [`InteractionStrength::default`], a 3.75 m lane). Set by the caller,
+    /// not read from a settings file.
+    #[serde(skip)]
+    pub risk: Option<InteractionStrength<AnyField>>,
 }
 
 impl Default for EvalConfig {
@@ -253,6 +259,7 @@ impl Default for EvalConfig {
             window: WindowEnd::Settle,
             references: true,
             quintic: QuinticPlanner::default(),
+            risk: None,
         }
     }
 }
@@ -946,7 +953,11 @@ pub fn evaluate_targets(
             CausalMpc::new(c, SvWeights::zero())
         })
         .collect::<Result<Vec<_>, _>>()?;
-    let risk = InteractionStrength::default();
+    let default_risk = InteractionStrength::default();
+    let risk: &dyn InteractionRisk = match &cfg.risk {
+        Some(r) => r,
+        None => &default_risk,
+    };
     let weights = case_weights(cases, prior, table, cfg)?;
     let causal_run = prior.is_some() || cfg.uniform_gains.is_some();
     let per_case: Vec<Vec<CaseResult>> = cases
@@ -954,7 +965,7 @@ pub fn evaluate_targets(
         .zip(weights.into_par_iter())
         .enumerate()
         .map(|(i, (lc, w))| {
-            let r = eval_case(i, lc, w, &planners, cfg, &risk);
+            let r = eval_case(i, lc, w, &planners, cfg, risk);
             on_case();
             r
         })
@@ -1359,6 +1370,49 @@ fn summarise_search(
 mod tests {
     use super::*;
     use cautraj_core::{CompletionRule, Lane, Side};
+
+    #[test]
+    fn the_is_metrics_use_the_callers_risk_model() {
+        let cases: Vec<LaneChange> = (0..2)
+            .map(|k| {
+                cautraj_risk::fixtures::SyntheticCase {
+                    bt_offset: -14.0 - 8.0 * k as f64,
+                    ..Default::default()
+                }
+                .lane_change(10 + 4 * k)
+            })
+            .collect();
+        let table = FeatureTable::new();
+        let base = EvalConfig {
+            references: false,
+            keep_traces: false,
+            ..EvalConfig::default()
+        };
+        let default_is = evaluate(&cases, None, &table, &base).unwrap();
+        // another field: the same trajectories, other IS values
+        let other = InteractionStrength::new(
+            cautraj_risk::RiskConfig::default()
+                .build_kind(cautraj_risk::FieldKind::Dsf)
+                .unwrap(),
+        );
+        let cfg = EvalConfig {
+            risk: Some(other.clone()),
+            ..base
+        };
+        let other_is = evaluate(&cases, None, &table, &cfg).unwrap();
+        let human_is = |e: &Evaluation| e.cases[0].human.as_ref().unwrap().max_is;
+        let all = |e: &Evaluation| -> Vec<f64> {
+            e.cases
+                .iter()
+                .map(|c| c.human.as_ref().unwrap().max_is)
+                .collect()
+        };
+        assert_ne!(all(&default_is), all(&other_is));
+        // and it is the caller's model exactly: the human's IS recomputed with it
+        let w = scenario_from_case(&cases[0], cfg.window).unwrap();
+        let h = human_trace(&w.human);
+        assert_eq!(human_is(&other_is), metrics(&h, &h, &w, &other, 0).max_is);
+    }
 
     fn case(n2: usize) -> LaneChange {
         let n = 10 + n2 + 5;

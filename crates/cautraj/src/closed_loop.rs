@@ -13,7 +13,6 @@ use cautraj_pipeline::closed_loop::{
     ClosedLoopSettings, Comparison, PlannerKind, PlannerRuns, Planners, replay_all, run_planner,
 };
 use cautraj_prior::evaluate::TrajMetrics;
-use cautraj_risk::InteractionStrength;
 use cautraj_sim::{CaseMetrics, ClosedLoopRun};
 use clap::{Args, ValueEnum};
 use plotters::prelude::*;
@@ -112,6 +111,9 @@ pub fn run(a: &ClosedLoopArgs) -> Result<()> {
         _ => None,
     };
     let mut cases = cautraj_ingest::read_cases(&a.cases)?;
+    // the risk model `extract` computes `y` with by default: the Gaussian field, its
+    // lateral margin from the lane width of all the folder's cases (see `plan --cases`)
+    let risk = crate::extract::build_risk("gaussian", None, &cases)?;
     let table = match kind {
         PlannerKind::Causal => Some(cautraj_ingest::read_table(
             &a.cases.join("lane_changes.parquet"),
@@ -142,7 +144,6 @@ pub fn run(a: &ClosedLoopArgs) -> Result<()> {
             Some(ds.read_all()?)
         }
     };
-    let risk = InteractionStrength::default();
     let human = replay_all(&cases, recordings.as_deref(), &risk, &settings);
     let planner = run_planner(
         kind,
@@ -627,6 +628,7 @@ mod tests {
     use crate::report::Block;
     use cautraj_core::FeatureTable;
     use cautraj_pipeline::closed_loop::{CaseRow, DeviationSummary, compare_planners};
+    use cautraj_risk::InteractionStrength;
     use cautraj_risk::fixtures::SyntheticCase;
     use cautraj_sim::{ClosedLoopCase, ClosedLoopConfig, ClosedLoopSummary};
 
