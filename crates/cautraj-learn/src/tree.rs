@@ -1683,6 +1683,17 @@ impl<'a, R: SplitRule + ?Sized> Builder<'a, '_, R> {
         }
     }
 
+    /// Grows the partition's scratch buffers to `n` samples with `k` statistics each (they
+    /// only grow: every slot is written before it is read).
+    fn grow_scratch(&mut self, n: usize, k: usize) {
+        if self.scratch_s.len() < n {
+            self.scratch_s.resize(n, 0);
+        }
+        if self.scratch_l.len() < n * k {
+            self.scratch_l.resize(n * k, 0.0);
+        }
+    }
+
     /// [`Builder::partition`] without `track`, the two halves of the node on rayon: each
     /// half is split as [`split_run`] splits it, then the left entries of the second half
     /// move behind those of the first and the right entries follow from the scratch
@@ -1696,12 +1707,7 @@ impl<'a, R: SplitRule + ?Sized> Builder<'a, '_, R> {
     ) -> usize {
         let col = self.data.column(feature);
         let n = hi - lo;
-        if self.scratch_s.len() < n {
-            self.scratch_s.resize(n, 0);
-        }
-        if self.scratch_l.len() < n * K {
-            self.scratch_l.resize(n * K, 0.0);
-        }
+        self.grow_scratch(n, K);
         let at = lo - self.base;
         let samples = &mut self.samples[at..at + n];
         let (labels, _) = self.labels[at * K..(at + n) * K].as_chunks_mut::<K>();
@@ -1740,12 +1746,7 @@ impl<'a, R: SplitRule + ?Sized> Builder<'a, '_, R> {
     ) -> usize {
         let col = self.data.column(feature);
         let n = hi - lo;
-        if self.scratch_s.len() < n {
-            self.scratch_s.resize(n, 0);
-        }
-        if self.scratch_l.len() < n * K {
-            self.scratch_l.resize(n * K, 0.0);
-        }
+        self.grow_scratch(n, K);
         self.newpos.clear();
         let at = lo - self.base;
         let samples = &mut self.samples[at..at + n];
@@ -1794,12 +1795,7 @@ impl<'a, R: SplitRule + ?Sized> Builder<'a, '_, R> {
         let k = self.k;
         let col = self.data.column(feature);
         let n = hi - lo;
-        if self.scratch_s.len() < n {
-            self.scratch_s.resize(n, 0);
-        }
-        if self.scratch_l.len() < n * k {
-            self.scratch_l.resize(n * k, 0.0);
-        }
+        self.grow_scratch(n, k);
         self.newpos.clear();
         let mut w = lo;
         let mut r = 0usize;

@@ -228,22 +228,14 @@ fn target_name(t: TargetMode) -> &'static str {
     }
 }
 
+/// Median ([`cautraj_core::stats::median`]); NaN for no values.
 fn median(v: &[f64]) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    let n = s.len();
-    if n % 2 == 1 {
-        s[n / 2]
-    } else {
-        0.5 * (s[n / 2 - 1] + s[n / 2])
-    }
+    cautraj_core::stats::median(v)
 }
 
+/// Mean ([`cautraj_core::stats::mean`]); 0 for no values.
 fn mean(v: &[f64]) -> f64 {
-    v.iter().sum::<f64>() / v.len().max(1) as f64
+    cautraj_core::stats::or(cautraj_core::stats::mean(v), 0.0)
 }
 
 /// A seeded permutation of `0..n` (the project's SplitMix64 stream, Fisher–Yates).

@@ -478,22 +478,14 @@ const METRICS: [(&str, Getter); 19] = [
     ("fallbacks", |m| Some(m.fallbacks as f64)),
 ];
 
+/// Median ([`cautraj_core::stats::median`]); 0 for no values.
 fn median(v: &[f64]) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    let n = s.len();
-    if n % 2 == 1 {
-        s[n / 2]
-    } else {
-        0.5 * (s[n / 2 - 1] + s[n / 2])
-    }
+    cautraj_core::stats::or(cautraj_core::stats::median(v), 0.0)
 }
 
+/// Mean ([`cautraj_core::stats::mean`]); 0 for no values.
 fn mean(v: &[f64]) -> f64 {
-    v.iter().sum::<f64>() / v.len().max(1) as f64
+    cautraj_core::stats::or(cautraj_core::stats::mean(v), 0.0)
 }
 
 fn summarise(cases: &[CaseResult], causal_run: bool) -> Vec<MetricSummary> {
