@@ -74,15 +74,7 @@ pub fn pinv_sym(m: &DMatrix<f64>) -> DMatrix<f64> {
 }
 
 /// A deterministic child seed for stream `a`, item `b` (splitmix64 mixing).
-pub fn sub_seed(seed: u64, a: u64, b: u64) -> u64 {
-    let mut z = seed
-        .wrapping_add(a.wrapping_mul(0x9E37_79B9_7F4A_7C15))
-        .wrapping_add(b.wrapping_mul(0xD1B5_4A32_D192_ED03))
-        .wrapping_add(0x2545_F491_4F6C_DD1D);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
+pub use cautraj_core::rng::sub_seed;
 
 pub fn rng(seed: u64, a: u64, b: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(sub_seed(seed, a, b))

@@ -7,7 +7,21 @@
 //! random test scenarios), one independent [`SplitMix64::stream`] per unit of parallel work
 //! so results do not depend on the thread count; `rand_chacha`'s ChaCha8 only where
 //! `rand_distr`'s distributions are drawn (the simulator's traffic, the causal stage's
-//! bootstrap and placebo draws).
+//! bootstrap and placebo draws) and in the causal forest's draws (the learning crate's
+//! forest with `Draws::ChaCha`, whose streams the pinned reproduction numbers depend on),
+//! each stream seeded by [`sub_seed`].
+
+/// A deterministic child seed for stream `a`, item `b` of master seed `seed` (SplitMix64's
+/// finaliser on a mix of the three): what the ChaCha8 streams are seeded with.
+pub fn sub_seed(seed: u64, a: u64, b: u64) -> u64 {
+    let mut z = seed
+        .wrapping_add(a.wrapping_mul(0x9E37_79B9_7F4A_7C15))
+        .wrapping_add(b.wrapping_mul(0xD1B5_4A32_D192_ED03))
+        .wrapping_add(0x2545_F491_4F6C_DD1D);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
 
 /// SplitMix64 (Steele, Lea, Flood 2014): 64-bit state, passes BigCrush, trivially seedable.
 #[derive(Debug, Clone)]
