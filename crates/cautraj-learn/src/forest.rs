@@ -1,18 +1,28 @@
-//! Forests on the tree engine: sampling (all rows, bootstrap, subsampling without
-//! replacement, optionally by cluster), honesty, little bags (groups of trees sharing a
-//! half-sample, for grf's bootstrap-of-little-bags variance), rayon across trees, out-of-bag
-//! bookkeeping and forest weights `α_i(x)`.
+//! Forests on the tree engine, in grf's decomposition of a forest (Athey, Tibshirani & Wager
+//! 2019) into a relabelling, a splitting and a prediction strategy: the relabelling and the
+//! splitting are the trees' [`SplitRule`], the prediction is a [`PredictionStrategy`] (what
+//! is kept of every grown tree: the tree itself for [`Forest`]`<`[`Tree`]`>`, or summaries
+//! of its honest leaf samples such as the causal forest's leaf moments), and the forest does
+//! what every forest shares: sampling (all rows, bootstrap, subsampling without replacement,
+//! optionally by cluster), honesty, little bags (groups of trees sharing a half-sample, for
+//! grf's bootstrap-of-little-bags variance), rayon across groups of trees and out-of-bag
+//! bookkeeping. A forest of plain trees also predicts (the mean of its trees) and gives the
+//! forest weights `α_i(x)`.
 //!
-//! Determinism: every tree draws from its own random stream `(seed, tree index)` and every
-//! group from `(seed, group index)`, so a forest is bit-identical for any thread count.
+//! Determinism: every tree draws from its own random stream and every group from its own
+//! ([`Draws`]), so a forest is bit-identical for any thread count.
 
+use cautraj_core::rng::sub_seed;
 use cautraj_core::{FitError, MatRef};
+use rand::seq::SliceRandom;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::binning::{BinMapper, BinnedMatrix, MAX_BINS};
 use crate::rng::SplitMix64;
-use crate::tree::{GrowOptions, SplitRule, Tree, TreeParams, grow_tree};
+use crate::tree::{GrowOptions, SplitRule, Tree, TreeParams, grow_trees};
 
 /// Rows per prediction chunk.
 const CHUNK: usize = 256;
@@ -27,8 +37,32 @@ pub enum Sampling {
     /// As many draws with replacement as there are units in the pool.
     Bootstrap,
     /// `fraction` of all units without replacement (with little bags: from the group's
-    /// half-sample, so `fraction <= 0.5`).
+    /// half-sample, so `fraction <= 0.5`; with [`Draws::ChaCha`] up to 1, capped at the
+    /// half-sample).
     Subsample { fraction: f64 },
+}
+
+/// The random streams of a forest's draws and how the draws are made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Draws {
+    /// The workspace's SplitMix64 streams ([`SplitMix64::stream`] of the seed): with little
+    /// bags, group `k` chooses its half-sample of `⌈units / 2⌉` on stream
+    /// `1_000_000_007 + k`; tree `t` draws its sample from its pool (the group's half-sample,
+    /// or all units), then its honesty split (a shuffle of its distinct units; the drawn
+    /// order is kept within each part), then grows, all on stream `t`.
+    #[default]
+    SplitMix,
+    /// grf-style draws on ChaCha8 streams seeded by [`sub_seed`] (the causal forest's; its
+    /// pinned numbers depend on these streams): group `k` orders its pool by a partial
+    /// Fisher–Yates shuffle of the units on stream `(0xF0, k)`, `⌊units / 2⌋` of them with
+    /// little bags and all of them without; tree `j` of group `k` takes
+    /// `round(fraction · units)` of its pool (at least 2, at most the pool) by a partial
+    /// shuffle on stream `(0xF1 + k, j)`, then draws the seed of the SplitMix64 stream it
+    /// grows on and, when honest, shuffles its subsample: the first `round(honesty · m)` of
+    /// the `m` units (at least 1, at most `m − 1`) choose the splits, the rest populate the
+    /// leaves. Subsampling only.
+    ChaCha,
 }
 
 /// Settings of a forest.
@@ -46,11 +80,13 @@ pub struct ForestParams {
     pub tree: TreeParams,
     pub max_bins: usize,
     pub seed: u64,
-    /// Keep each leaf's populating samples (needed for [`Forest::weights`]).
+    /// Keep each leaf's populating samples (needed for [`Forest::weights`]; a
+    /// [`PredictionStrategy`] sees them when it summarises the tree).
     pub keep_leaf_samples: bool,
     /// Optional cluster id per training row: sampling then draws whole clusters (honesty
     /// splits by cluster too), so rows of one cluster never straddle the halves.
     pub clusters: Option<Vec<u32>>,
+    pub draws: Draws,
 }
 
 impl Default for ForestParams {
@@ -65,22 +101,160 @@ impl Default for ForestParams {
             seed: 0,
             keep_leaf_samples: false,
             clusters: None,
+            draws: Draws::SplitMix,
         }
     }
 }
 
-/// A fitted forest.
+/// grf's prediction strategy: what a forest keeps of each grown tree to predict from (grf
+/// precomputes its prediction values per leaf from the leaf's honest samples).
+pub trait PredictionStrategy: Sync {
+    /// What is kept of one tree.
+    type Tree: Send;
+    /// Summarises a grown tree; its leaves hold their populating samples when the forest
+    /// keeps them ([`ForestParams::keep_leaf_samples`]).
+    fn precompute(&self, tree: Tree) -> Self::Tree;
+}
+
+/// The strategy of a plain forest: every tree as grown (what [`Forest::fit`] keeps).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct KeepTrees;
+
+impl PredictionStrategy for KeepTrees {
+    type Tree = Tree;
+    fn precompute(&self, tree: Tree) -> Tree {
+        tree
+    }
+}
+
+/// A fitted forest: its trees as its [`PredictionStrategy`] keeps them (the trees themselves
+/// by default), with the little-bag groups and the out-of-bag bookkeeping.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Forest {
+pub struct Forest<T = Tree> {
     mapper: BinMapper,
-    trees: Vec<Tree>,
+    trees: Vec<T>,
     /// Per tree, bitset over training rows used by the tree (splitting or estimation).
     in_bag: Vec<Vec<u64>>,
+    /// Per group, bitset over the training rows of its half-sample (an empty bitset: all
+    /// rows); empty when every group holds every row.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    half: Vec<Vec<u64>>,
     ci_group_size: usize,
     n_train: usize,
 }
 
-impl Forest {
+/// One tree's draws, in units (rows or clusters).
+struct TreeDraw {
+    split: Vec<u32>,
+    estimation: Option<Vec<u32>>,
+    /// The stream the tree grows on.
+    rng: SplitMix64,
+}
+
+/// ChaCha8 stream `(a, b)` of `seed` ([`Draws::ChaCha`]).
+fn chacha(seed: u64, a: u64, b: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(sub_seed(seed, a, b))
+}
+
+impl Draws {
+    /// The units group `group` draws its trees' samples from, in the order the trees draw
+    /// from (`None`: all units in their order).
+    fn pool(self, p: &ForestParams, group: usize, units: &[u32]) -> Option<Vec<u32>> {
+        let little_bags = p.ci_group_size > 1;
+        match self {
+            Self::SplitMix => little_bags.then(|| {
+                let mut r = SplitMix64::stream(p.seed, 1_000_000_007 + group as u64);
+                r.choose(units, units.len().div_ceil(2))
+            }),
+            Self::ChaCha => {
+                let mut r = chacha(p.seed, 0xF0, group as u64);
+                let half = if little_bags {
+                    units.len() / 2
+                } else {
+                    units.len()
+                };
+                let mut v = units.to_vec();
+                Some(v.partial_shuffle(&mut r, half).0.to_vec())
+            }
+        }
+    }
+
+    /// Tree `t`'s sample from `pool` and its honesty split.
+    fn tree(self, p: &ForestParams, t: usize, pool: &[u32], n_units: usize) -> TreeDraw {
+        match self {
+            Self::SplitMix => {
+                let mut rng = SplitMix64::stream(p.seed, t as u64);
+                let drawn: Vec<u32> = match p.sampling {
+                    Sampling::All => pool.to_vec(),
+                    Sampling::Bootstrap => (0..pool.len())
+                        .map(|_| pool[rng.below(pool.len())])
+                        .collect(),
+                    Sampling::Subsample { fraction } => {
+                        let k = ((fraction * n_units as f64).round() as usize).clamp(1, pool.len());
+                        rng.choose(pool, k)
+                    }
+                };
+                let (split, estimation) = match p.honesty {
+                    None => (drawn, None),
+                    Some(h) => {
+                        let mut distinct = drawn.clone();
+                        distinct.sort_unstable();
+                        distinct.dedup();
+                        rng.shuffle(&mut distinct);
+                        let ns = ((h * distinct.len() as f64).round() as usize)
+                            .clamp(1.min(distinct.len()), distinct.len());
+                        let mut is_split = distinct[..ns].to_vec();
+                        is_split.sort_unstable();
+                        let (s, e): (Vec<u32>, Vec<u32>) = drawn
+                            .iter()
+                            .partition(|u| is_split.binary_search(u).is_ok());
+                        (s, Some(e))
+                    }
+                };
+                TreeDraw {
+                    split,
+                    estimation,
+                    rng,
+                }
+            }
+            Self::ChaCha => {
+                let g = p.ci_group_size.max(1);
+                let fraction = match p.sampling {
+                    Sampling::Subsample { fraction } => fraction,
+                    // rejected by `validate`
+                    Sampling::All | Sampling::Bootstrap => 1.0,
+                };
+                let mut rt = chacha(p.seed, 0xF1 + (t / g) as u64, (t % g) as u64);
+                let s = ((fraction * n_units as f64).round() as usize).clamp(2, pool.len().max(2));
+                let mut sub = pool.to_vec();
+                let mut chosen = sub.partial_shuffle(&mut rt, s).0.to_vec();
+                let tseed = rt.random::<u64>();
+                let estimation = p.honesty.map(|h| {
+                    chosen.shuffle(&mut rt);
+                    let k = ((chosen.len() as f64 * h).round() as usize)
+                        .clamp(1, chosen.len().saturating_sub(1).max(1));
+                    chosen.split_off(k.min(chosen.len()))
+                });
+                TreeDraw {
+                    split: chosen,
+                    estimation,
+                    rng: SplitMix64::new(tseed),
+                }
+            }
+        }
+    }
+}
+
+/// Bitset over `n` rows with `rows` set.
+fn bitset(n: usize, rows: impl IntoIterator<Item = u32>) -> Vec<u64> {
+    let mut bits = vec![0u64; n.div_ceil(64)];
+    for r in rows {
+        bits[r as usize / 64] |= 1 << (r % 64);
+    }
+    bits
+}
+
+impl Forest<Tree> {
     /// Bins `x` and grows the forest. `rule` is addressed by row index of `x`.
     pub fn fit<R: SplitRule + ?Sized>(
         x: MatRef<'_>,
@@ -102,7 +276,38 @@ impl Forest {
         rule: &R,
         params: &ForestParams,
     ) -> Result<Self, FitError> {
-        validate(params, data.n_rows())?;
+        let mut forests = Self::fit_binned_with(
+            &mapper,
+            data,
+            rule,
+            params,
+            std::slice::from_ref(&params.tree),
+            &KeepTrees,
+        )?;
+        Ok(forests.pop().expect("one tree setting, one forest"))
+    }
+}
+
+impl<T: Send> Forest<T> {
+    /// Grows one forest per tree setting of `settings` (e.g. the leaf sizes of a tuning
+    /// grid; `params.tree` is not used) and keeps every tree as `strategy` summarises it.
+    /// The forests share their draws (binning, half-samples, samples, honesty splits and
+    /// growing streams), and the nodes their trees have in common are grown once
+    /// ([`grow_trees`]): each forest equals, bit for bit, the one grown with its setting
+    /// alone.
+    pub fn fit_binned_with<R, S>(
+        mapper: &BinMapper,
+        data: &BinnedMatrix,
+        rule: &R,
+        params: &ForestParams,
+        settings: &[TreeParams],
+        strategy: &S,
+    ) -> Result<Vec<Self>, FitError>
+    where
+        R: SplitRule + ?Sized,
+        S: PredictionStrategy<Tree = T>,
+    {
+        validate(params, settings, data.n_rows())?;
         let n = data.n_rows();
         // units: rows or clusters
         let (units, members): (Vec<u32>, Vec<Vec<u32>>) = match &params.clusters {
@@ -122,16 +327,6 @@ impl Forest {
         let n_units = units.len();
         let g = params.ci_group_size.max(1);
         let n_groups = params.n_trees.div_ceil(g);
-        let pools: Vec<Vec<u32>> = (0..n_groups)
-            .map(|grp| {
-                if g > 1 {
-                    let mut r = SplitMix64::stream(params.seed, 1_000_000_007 + grp as u64);
-                    r.choose(&units, n_units.div_ceil(2))
-                } else {
-                    Vec::new()
-                }
-            })
-            .collect();
         let expand = |us: &[u32]| -> Vec<u32> {
             if members.is_empty() {
                 us.to_vec()
@@ -141,71 +336,89 @@ impl Forest {
                     .collect()
             }
         };
-        let grown: Vec<(Tree, Vec<u64>)> = (0..params.n_trees)
+        // per group: its half-sample's bitset (empty: every row) and, per tree, the trees of
+        // every setting with the tree's in-bag bitset
+        type GroupTrees<T> = (Vec<u64>, Vec<(Vec<T>, Vec<u64>)>);
+        let grown: Vec<GroupTrees<T>> = (0..n_groups)
             .into_par_iter()
-            .map(|t| {
-                let mut rng = SplitMix64::stream(params.seed, t as u64);
-                let pool: &[u32] = if g > 1 { &pools[t / g] } else { &units };
-                let drawn: Vec<u32> = match params.sampling {
-                    Sampling::All => pool.to_vec(),
-                    Sampling::Bootstrap => (0..pool.len())
-                        .map(|_| pool[rng.below(pool.len())])
-                        .collect(),
-                    Sampling::Subsample { fraction } => {
-                        let k = ((fraction * n_units as f64).round() as usize).clamp(1, pool.len());
-                        rng.choose(pool, k)
-                    }
+            .map(|grp| {
+                let pool = params.draws.pool(params, grp, &units);
+                let pool_units: &[u32] = pool.as_deref().unwrap_or(&units);
+                let half = if pool_units.len() < n_units {
+                    bitset(n, expand(pool_units))
+                } else {
+                    Vec::new()
                 };
-                let (split_u, est_u) = match params.honesty {
-                    None => (drawn, None),
-                    Some(h) => {
-                        let mut distinct = drawn.clone();
-                        distinct.sort_unstable();
-                        distinct.dedup();
-                        rng.shuffle(&mut distinct);
-                        let ns = ((h * distinct.len() as f64).round() as usize)
-                            .clamp(1.min(distinct.len()), distinct.len());
-                        let mut is_split = distinct[..ns].to_vec();
-                        is_split.sort_unstable();
-                        let (s, e): (Vec<u32>, Vec<u32>) = drawn
-                            .iter()
-                            .partition(|u| is_split.binary_search(u).is_ok());
-                        (s, Some(e))
-                    }
-                };
-                let split_rows = expand(&split_u);
-                let est_rows = est_u.as_deref().map(expand);
-                let mut bag = vec![0u64; n.div_ceil(64)];
-                for &r in split_rows.iter().chain(est_rows.iter().flatten()) {
-                    bag[r as usize / 64] |= 1 << (r % 64);
-                }
-                let tree = grow_tree(
-                    &mapper,
-                    data,
-                    rule,
-                    &split_rows,
-                    &params.tree,
-                    &GrowOptions {
-                        features: None,
-                        estimation: est_rows.as_deref(),
-                        keep_leaf_samples: params.keep_leaf_samples,
-                    },
-                    &mut rng,
-                );
-                (tree, bag)
+                let trees = (grp * g..((grp + 1) * g).min(params.n_trees))
+                    .map(|t| {
+                        let draw = params.draws.tree(params, t, pool_units, n_units);
+                        let split_rows = expand(&draw.split);
+                        let est_rows = draw.estimation.as_deref().map(expand);
+                        let bag = bitset(
+                            n,
+                            split_rows.iter().chain(est_rows.iter().flatten()).copied(),
+                        );
+                        let trees = grow_trees(
+                            mapper,
+                            data,
+                            rule,
+                            &split_rows,
+                            settings,
+                            &GrowOptions {
+                                features: None,
+                                estimation: est_rows.as_deref(),
+                                keep_leaf_samples: params.keep_leaf_samples,
+                            },
+                            &draw.rng,
+                        );
+                        let kept = trees.into_iter().map(|t| strategy.precompute(t)).collect();
+                        (kept, bag)
+                    })
+                    .collect();
+                (half, trees)
             })
             .collect();
-        let (trees, in_bag) = grown.into_iter().unzip();
-        Ok(Self {
-            mapper,
-            trees,
-            in_bag,
-            ci_group_size: g,
-            n_train: n,
-        })
+        let mut half = Vec::with_capacity(n_groups);
+        let mut in_bag = Vec::with_capacity(params.n_trees);
+        let mut per_setting: Vec<Vec<T>> = settings
+            .iter()
+            .map(|_| Vec::with_capacity(params.n_trees))
+            .collect();
+        for (h, trees) in grown {
+            half.push(h);
+            for (kept, bag) in trees {
+                in_bag.push(bag);
+                for (dst, tree) in per_setting.iter_mut().zip(kept) {
+                    dst.push(tree);
+                }
+            }
+        }
+        if half.iter().all(Vec::is_empty) {
+            half.clear();
+        }
+        let last = per_setting.len().saturating_sub(1);
+        Ok(per_setting
+            .into_iter()
+            .enumerate()
+            .map(|(k, trees)| Self {
+                mapper: mapper.clone(),
+                trees,
+                in_bag: if k == last {
+                    std::mem::take(&mut in_bag)
+                } else {
+                    in_bag.clone()
+                },
+                half: half.clone(),
+                ci_group_size: g,
+                n_train: n,
+            })
+            .collect())
     }
+}
 
-    pub fn trees(&self) -> &[Tree] {
+impl<T> Forest<T> {
+    /// The trees as the forest's prediction strategy keeps them, in tree order.
+    pub fn trees(&self) -> &[T] {
         &self.trees
     }
     pub fn n_trees(&self) -> usize {
@@ -231,7 +444,21 @@ impl Forest {
     pub fn in_bag(&self, t: usize, row: usize) -> bool {
         row < self.n_train && self.in_bag[t][row / 64] >> (row % 64) & 1 == 1
     }
+    /// Whether training row `row` is in the half-sample of little-bag group `group` (every
+    /// row is when the forest has no little bags or the group's pool is every unit): the
+    /// trees of a group are out of bag for the rows outside its half-sample.
+    pub fn in_half(&self, group: usize, row: usize) -> bool {
+        if row >= self.n_train {
+            return false;
+        }
+        match self.half.get(group) {
+            Some(h) if !h.is_empty() => h[row / 64] >> (row % 64) & 1 == 1,
+            _ => true,
+        }
+    }
+}
 
+impl Forest<Tree> {
     /// Mean of the trees' leaf values.
     pub fn predict_row(&self, x: &[f64]) -> f64 {
         if self.trees.is_empty() {
@@ -372,9 +599,14 @@ impl Forest {
     }
 }
 
-fn validate(p: &ForestParams, n: usize) -> Result<(), FitError> {
+fn validate(p: &ForestParams, settings: &[TreeParams], n: usize) -> Result<(), FitError> {
     use FitError::Config;
-    p.tree.validate()?;
+    if settings.is_empty() {
+        return Err(Config("at least one tree setting".into()));
+    }
+    for t in settings {
+        t.validate()?;
+    }
     if n == 0 {
         return Err(FitError::Empty);
     }
@@ -387,8 +619,15 @@ fn validate(p: &ForestParams, n: usize) -> Result<(), FitError> {
     if n > u32::MAX as usize {
         return Err(Config("too many rows".into()));
     }
+    if p.draws == Draws::ChaCha && !matches!(p.sampling, Sampling::Subsample { .. }) {
+        return Err(Config("ChaCha draws subsample: Sampling::Subsample".into()));
+    }
     if let Sampling::Subsample { fraction } = p.sampling {
-        let hi = if p.ci_group_size > 1 { 0.5 } else { 1.0 };
+        let hi = if p.ci_group_size > 1 && p.draws == Draws::SplitMix {
+            0.5
+        } else {
+            1.0
+        };
         if !(fraction > 0.0 && fraction <= hi) {
             return Err(Config(format!(
                 "subsample fraction must be in (0, {hi}], got {fraction}"
@@ -496,6 +735,96 @@ mod tests {
                 assert!(bag.iter().all(|&b| b == bag[0]));
             }
         }
+    }
+
+    /// The grf-style ChaCha draws: half-samples of ⌊n/2⌋ per group, every tree's rows
+    /// inside its group's half, `round(fraction · n)` rows per tree split for honesty into
+    /// disjoint parts; a grid of tree settings equals separate fits; a custom prediction
+    /// strategy sees the honest leaf samples.
+    #[test]
+    fn chacha_draws_little_bags_and_a_prediction_strategy() {
+        let (x, y) = data(240, 4);
+        let rule = RegressionRule {
+            y: &y,
+            weights: None,
+        };
+        let p = ForestParams {
+            n_trees: 12,
+            sampling: Sampling::Subsample { fraction: 0.3 },
+            honesty: Some(0.5),
+            ci_group_size: 3,
+            keep_leaf_samples: true,
+            seed: 9,
+            draws: Draws::ChaCha,
+            ..ForestParams::default()
+        };
+        let f = Forest::fit(x.as_ref(), &rule, &p).unwrap();
+        assert_eq!(f.n_groups(), 4);
+        for grp in 0..4 {
+            assert_eq!((0..240).filter(|&r| f.in_half(grp, r)).count(), 120);
+        }
+        for t in 0..12 {
+            let used: Vec<usize> = (0..240).filter(|&r| f.in_bag(t, r)).collect();
+            assert_eq!(used.len(), 72);
+            assert!(used.iter().all(|&r| f.in_half(f.tree_group(t), r)));
+            // the leaves hold the estimation part: half of the 72 rows
+            let tree = &f.trees()[t];
+            let filled: usize = (0..tree.n_leaves())
+                .map(|l| tree.leaf_samples(l).len())
+                .sum();
+            assert_eq!(filled, 36);
+        }
+        // a prediction strategy: per tree, the sizes of its leaves
+        struct LeafSizes;
+        impl PredictionStrategy for LeafSizes {
+            type Tree = Vec<usize>;
+            fn precompute(&self, tree: Tree) -> Vec<usize> {
+                (0..tree.n_leaves())
+                    .map(|l| tree.leaf_samples(l).len())
+                    .collect()
+            }
+        }
+        let settings: Vec<TreeParams> = [2, 10]
+            .iter()
+            .map(|&m| TreeParams {
+                min_leaf: m,
+                ..TreeParams::default()
+            })
+            .collect();
+        let mapper = BinMapper::fit(x.as_ref(), MAX_BINS).unwrap();
+        let binned = mapper.transform(x.as_ref()).unwrap();
+        let grid =
+            Forest::fit_binned_with(&mapper, &binned, &rule, &p, &settings, &LeafSizes).unwrap();
+        for (forest, setting) in grid.iter().zip(&settings) {
+            let alone = Forest::fit(
+                x.as_ref(),
+                &rule,
+                &ForestParams {
+                    tree: setting.clone(),
+                    ..p.clone()
+                },
+            )
+            .unwrap();
+            for (sizes, tree) in forest.trees().iter().zip(alone.trees()) {
+                assert_eq!(sizes, &LeafSizes.precompute(tree.clone()));
+            }
+            assert!((0..240).all(|r| (0..4).all(|g| forest.in_half(g, r) == alone.in_half(g, r))));
+        }
+        // without little bags every group holds every row; other sampling is refused
+        let single = ForestParams {
+            ci_group_size: 1,
+            ..p.clone()
+        };
+        let f1 = Forest::fit(x.as_ref(), &rule, &single).unwrap();
+        assert!((0..240).all(|r| f1.in_half(5, r)));
+        let boot = ForestParams {
+            sampling: Sampling::Bootstrap,
+            ..p
+        };
+        assert!(matches!(
+            Forest::fit(x.as_ref(), &rule, &boot),
+            Err(FitError::Config(_))
+        ));
     }
 
     #[test]

@@ -7,9 +7,11 @@
 //!   histogram split search with subtraction, depth / leaf-size / balance limits, a pluggable
 //!   [`tree::SplitRule`] (relabel the node's samples, score a split from per-bin sufficient
 //!   statistics, leaf estimate), sampling strategies (bootstrap, subsampling, clusters,
-//!   honesty, little bags), forest weights; rayon across trees or features, bit-identical for
-//!   a seed whatever the thread count; [`tree::grow_trees`] grows the trees of several
-//!   limits (a leaf-size grid) on the same samples at once, sharing their common nodes;
+//!   honesty, little bags; SplitMix64 or grf-style ChaCha8 draws), a pluggable
+//!   [`forest::PredictionStrategy`] (what a forest keeps of each tree's honest leaves),
+//!   forest weights; rayon across trees or features, bit-identical for a seed whatever the
+//!   thread count; [`tree::grow_trees`] grows the trees of several limits (a leaf-size
+//!   grid) on the same samples at once, sharing their common nodes;
 //! - **gradient boosting** ([`gbm`]; XGBoost-style second order, squared loss) and a **random
 //!   forest** ([`rf`]; bootstrap, mtry, OOB) on that engine;
 //! - **SVR** ([`svr`]; RBF, ε-insensitive) on standardised inputs, fitted by the crate's
@@ -20,9 +22,10 @@
 //! - a serde model configuration and [`fit_predict`] for the `cautraj fit` command
 //!   ([`config`]).
 //!
-//! The causal forest itself lives in `cautraj-causal`: it implements a [`tree::SplitRule`]
-//! (the residual moment, relabelled per node) and grows its honest trees with
-//! [`tree::grow_tree`], keeping its own grf-style little-bag sampling and variance.
+//! The causal forest itself lives in `cautraj-causal`, as this crate's [`forest::Forest`]
+//! (little bags, honesty, growing, with [`forest::Draws::ChaCha`]) with its own
+//! [`tree::SplitRule`] (the residual moment, relabelled per node) and its own
+//! [`forest::PredictionStrategy`] (leaf moments, θ(x) and the little-bag variance).
 //!
 //! ## Example
 //!
@@ -65,7 +68,7 @@ pub use config::{AnyModel, ModelConfig, ModelKind, fit_model, fit_predict};
 pub use crossfit::{
     CrossFit, NothingToTrain, cross_fit, cross_fit_by, cross_fit_with_folds, kfold_assignment,
 };
-pub use forest::{Forest, ForestParams, Sampling};
+pub use forest::{Draws, Forest, ForestParams, KeepTrees, PredictionStrategy, Sampling};
 pub use gbm::{EarlyStopping, GbmModel, GbmParams, GradientBoosting};
 pub use rf::{RandomForest, RfModel, RfParams};
 pub use svr::{Svr, SvrFitStats, SvrModel, SvrParams};

@@ -5,7 +5,7 @@ use cautraj_core::{FitError, MatRef, Predict, Regressor};
 use serde::{Deserialize, Serialize};
 
 use crate::binning::MAX_BINS;
-use crate::forest::{Forest, ForestParams, Sampling};
+use crate::forest::{Draws, Forest, ForestParams, Sampling};
 use crate::tree::{RegressionRule, TreeParams};
 
 /// Settings of [`RandomForest`]. Defaults: 100 trees, bootstrap, `mtry` = all features
@@ -113,6 +113,7 @@ impl RandomForest {
             seed: p.seed,
             keep_leaf_samples: false,
             clusters: None,
+            draws: Draws::SplitMix,
         };
         let rule = RegressionRule { y, weights: w };
         let forest = Forest::fit(x, &rule, &fp)?;
