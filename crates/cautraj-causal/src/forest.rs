@@ -4,30 +4,32 @@
 //! E[(ỹ − θ(x) T̃) T̃ | X = x] = 0 (eq. 12) with forest weights α_i(x) (the similarity
 //! kernel K_x of eq. 13): θ(x) = Σ α_i T̃_i ỹ_i / Σ α_i T̃_i².
 //!
-//! grf-style construction (Athey, Tibshirani & Wager 2019):
-//! * trees come in groups ("little bags"): each group draws a half-sample of the rows, each
-//!   tree of the group subsamples `sample_fraction · n` rows of that half without replacement;
-//! * honesty: a tree's subsample is split in two; one half chooses the splits, the other
-//!   fills the leaves;
-//! * split criterion: at every node the moment is relabelled into pseudo-outcomes
-//!   ρ_i = T̃_i (ỹ_i − θ_P T̃_i) (the gradient of eq. 12 at the parent's θ_P) and the CART
-//!   split maximising Σ_children (Σ ρ)² / n_child is chosen, with a minimum leaf size and a
-//!   balance rule (each child gets at least `alpha` of the parent's rows);
-//! * variance: the between-group variance of the per-group moment, minus the within-group
+//! grf-style construction (Athey, Tibshirani & Wager 2019), in grf's decomposition of a
+//! forest into a relabelling, a splitting and a prediction strategy:
+//! * the forest is cautraj-learn's ([`cautraj_learn::forest::Forest`]): it draws the little
+//!   bags (each group of trees a half-sample of the rows, each tree of the group a subsample
+//!   of `sample_fraction · n` rows of that half without replacement), the honesty split of
+//!   every tree (one part chooses the splits, the other fills the leaves) — with the
+//!   grf-style ChaCha8 draws [`Draws::ChaCha`] — and grows the trees on its histogram engine
+//!   (X binned once per forest: ≤ 255 quantile bins per column, exact splits below 255
+//!   distinct values, quantile thresholds above);
+//! * relabelling and splitting, the [`SplitRule`] below: at every node the moment is
+//!   relabelled into pseudo-outcomes ρ_i = T̃_i (ỹ_i − θ_P T̃_i) (the gradient of eq. 12 at
+//!   the parent's θ_P) and the CART split maximising Σ_children (Σ ρ)² / n_child is chosen,
+//!   with a minimum leaf size and a balance rule (each child gets at least `alpha` of the
+//!   parent's rows);
+//! * prediction, the [`PredictionStrategy`] below: every tree keeps the means of T̃ỹ and T̃²
+//!   over the honest samples of each leaf (and, for the local-linear estimate, of T̃²x, T̃ỹx
+//!   and T̃²x²), so that θ(x) = Σ α T̃ỹ / Σ α T̃² (eq. 13) is a mean over trees; its
+//!   variance is the between-group variance of the per-group moment, minus the within-group
 //!   Monte-Carlo part (debiased to stay positive), over the squared Jacobian Σ α T̃² —
-//!   pointwise normal intervals.
-//!
-//! The trees are grown by cautraj-learn's histogram tree engine
-//! ([`cautraj_learn::tree::grow_tree`]) with the residual-moment [`SplitRule`] below
-//! (relabelling at every node, honest leaves populated by the estimation half, empty leaves
-//! pruned); the sampling of little bags, the leaf moments and the variance live here.
-//! X is binned once per forest (≤ 255 quantile bins per column: exact splits below 255
-//! distinct values, quantile thresholds above).
+//!   pointwise normal intervals. Out of bag, a row uses the groups whose half-sample
+//!   excludes it.
 
 use cautraj_core::MatRef;
-use cautraj_learn::binning::{BinMapper, BinnedMatrix, MAX_BINS};
-use cautraj_learn::rng::SplitMix64;
-use cautraj_learn::tree::{GrowOptions, Node, NodeStats, SplitRule, Tree, TreeParams, grow_trees};
+use cautraj_learn::binning::{BinMapper, MAX_BINS};
+use cautraj_learn::forest::{Draws, Forest, ForestParams, PredictionStrategy, Sampling};
+use cautraj_learn::tree::{Node, NodeStats, SplitRule, Tree, TreeParams};
 use rand::RngExt;
 use rand::seq::SliceRandom;
 use rayon::prelude::*;
@@ -315,13 +317,10 @@ type RowPrediction = (f64, f64, f64);
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CausalForest {
     cfg: ForestConfig,
-    n_train: usize,
     p: usize,
-    trees: Vec<CausalTree>,
-    /// Per group: which training rows are in its half-sample (for out-of-bag prediction).
-    in_half: Vec<Vec<bool>>,
-    /// The bins of X the trees were grown on.
-    mapper: BinMapper,
+    /// The trees with their leaf moments, their little-bag groups and the groups'
+    /// half-samples (for out-of-bag prediction), on the bins of X they were grown on.
+    forest: Forest<CausalTree>,
     /// Local-linear forests: the training variance of the effect modifier (scales the
     /// slope penalty).
     #[serde(default)]
@@ -401,7 +400,6 @@ impl CausalForest {
             ));
         }
         let half = if g > 1 { n / 2 } else { n };
-        let s = ((cfg.sample_fraction * n as f64).round() as usize).clamp(2, half.max(2));
         let need = if cfg.honesty { 4 } else { 2 };
         if n < need.max(2 * g) || half < need {
             return Err(CausalError::TooFewRows {
@@ -453,74 +451,42 @@ impl CausalForest {
                 min_gain: 0.0,
             })
             .collect();
-        let growers: Vec<Grower<'_>> = cfgs
-            .iter()
-            .zip(&params)
-            .map(|(c, pr)| Grower {
-                mapper: &mapper,
-                data: &binned,
-                rule: &rule,
-                params: pr,
-                cfg: c,
-                ll_x: ll_x.as_deref(),
-            })
-            .collect();
-        // per group: its half-sample mask and, per leaf size, its trees
-        let built: Vec<(Vec<bool>, Vec<Vec<CausalTree>>)> = (0..n_groups)
-            .into_par_iter()
-            .map(|gi| {
-                let mut r = rng(seed, 0xF0, gi as u64);
-                let mut rows: Vec<u32> = (0..n as u32).collect();
-                let (half_rows, _) = rows.partial_shuffle(&mut r, half);
-                let mut mask = vec![false; n];
-                for &i in half_rows.iter() {
-                    mask[i as usize] = true;
-                }
-                let mut trees: Vec<Vec<CausalTree>> =
-                    (0..growers.len()).map(|_| Vec::with_capacity(g)).collect();
-                for ti in 0..g {
-                    let mut rt = rng(seed, 0xF1 + gi as u64, ti as u64);
-                    let mut sub: Vec<u32> = half_rows.to_vec();
-                    let (chosen, _) = sub.partial_shuffle(&mut rt, s);
-                    let chosen = chosen.to_vec();
-                    let tseed = rt.random::<u64>();
-                    let (split_rows, est_rows) = growers[0].honest_split(chosen, &mut rt);
-                    let grown =
-                        Grower::grow_leaf_sizes(&growers, &split_rows, est_rows.as_deref(), tseed);
-                    for (tree, out) in grown.into_iter().zip(&mut trees) {
-                        out.push(tree);
-                    }
-                }
-                (mask, trees)
-            })
-            .collect();
-        let mut in_half = Vec::with_capacity(n_groups);
-        let mut per_size: Vec<Vec<CausalTree>> = (0..cfgs.len())
-            .map(|_| Vec::with_capacity(n_groups * g))
-            .collect();
-        for (m, t) in built {
-            in_half.push(m);
-            for (dst, src) in per_size.iter_mut().zip(t) {
-                dst.extend(src);
-            }
-        }
+        let forest = ForestParams {
+            n_trees: n_groups * g,
+            sampling: Sampling::Subsample {
+                fraction: cfg.sample_fraction,
+            },
+            honesty: cfg.honesty.then_some(cfg.honesty_fraction),
+            ci_group_size: g,
+            // (the trees grow with the settings of `params`, one forest each)
+            tree: params[0].clone(),
+            max_bins: MAX_BINS,
+            seed,
+            keep_leaf_samples: true,
+            clusters: None,
+            draws: Draws::ChaCha,
+        };
+        let strategy = MomentStrategy {
+            rule: &rule,
+            ll_x: ll_x.as_deref(),
+            one_feature_bins: (p == 1).then(|| binned.n_bins(0)),
+        };
+        let forests = Forest::fit_binned_with(&mapper, &binned, &rule, &forest, &params, &strategy)
+            .map_err(|e| CausalError::Config(e.to_string()))?;
         Ok(cfgs
             .into_iter()
-            .zip(per_size)
-            .map(|(c, trees)| Self {
+            .zip(forests)
+            .map(|(c, forest)| Self {
                 cfg: c,
-                n_train: n,
-                p: x.ncols(),
-                trees,
-                in_half: in_half.clone(),
-                mapper: mapper.clone(),
+                p,
+                forest,
                 x_var,
             })
             .collect())
     }
 
     pub fn n_trees(&self) -> usize {
-        self.trees.len()
+        self.forest.n_trees()
     }
     /// The slope penalty when the forest predicts local-linearly (one effect modifier and
     /// [`ForestConfig::local_linear`] set).
@@ -528,14 +494,11 @@ impl CausalForest {
         self.cfg.local_linear.filter(|_| self.has_local_linear())
     }
     fn has_local_linear(&self) -> bool {
-        self.p == 1 && self.trees.iter().all(|t| !t.ll_moments.is_empty())
+        self.p == 1 && self.forest.trees().iter().all(|t| !t.ll_moments.is_empty())
     }
     pub fn mean_leaves(&self) -> f64 {
-        self.trees
-            .iter()
-            .map(|t| t.tree.n_leaves() as f64)
-            .sum::<f64>()
-            / self.trees.len().max(1) as f64
+        let trees = self.forest.trees();
+        trees.iter().map(|t| t.tree.n_leaves() as f64).sum::<f64>() / trees.len().max(1) as f64
     }
 
     /// θ(x) with pointwise intervals for new rows (all trees).
@@ -563,10 +526,10 @@ impl CausalForest {
     }
 
     fn check_training_rows(&self, x: MatRef<'_>) -> Result<(), CausalError> {
-        if x.nrows() != self.n_train {
+        if x.nrows() != self.forest.n_train() {
             return Err(CausalError::Shape(format!(
                 "out-of-bag prediction needs the {} training rows, got {}",
-                self.n_train,
+                self.forest.n_train(),
                 x.nrows()
             )));
         }
@@ -602,7 +565,11 @@ impl CausalForest {
             && local_linear.is_none()
             && self.p == 1
             && x.nrows() > 32
-            && self.trees.iter().all(|t| !t.bin_interval.is_empty())
+            && self
+                .forest
+                .trees()
+                .iter()
+                .all(|t| !t.bin_interval.is_empty())
         {
             let mut rep_of_bin = [usize::MAX; 256];
             let mut reps: Vec<usize> = Vec::new();
@@ -614,7 +581,7 @@ impl CausalForest {
                     reps.push(i);
                     continue;
                 }
-                let b = usize::from(self.mapper.bin_of(0, v));
+                let b = usize::from(self.forest.mapper().bin_of(0, v));
                 if rep_of_bin[b] == usize::MAX {
                     rep_of_bin[b] = reps.len();
                     reps.push(i);
@@ -657,8 +624,12 @@ impl CausalForest {
         let g = self.cfg.group_size.max(1);
         local_linear.is_none()
             && self.p == 1
-            && self.trees.len() == self.in_half.len() * g
-            && self.trees.iter().all(|t| !t.bin_interval.is_empty())
+            && self.forest.n_trees() == self.forest.n_groups() * g
+            && self
+                .forest
+                .trees()
+                .iter()
+                .all(|t| !t.bin_interval.is_empty())
     }
 
     /// Out-of-bag (θ, se, Jacobian) of the training rows with one effect modifier, per bin.
@@ -673,7 +644,8 @@ impl CausalForest {
     /// θ) keeps the quadratics free of cancellation.
     fn oob_by_bin(&self, x: MatRef<'_>, variance: bool) -> Vec<RowPrediction> {
         let g = self.cfg.group_size.max(1);
-        let nb = self.mapper.n_bins(0);
+        let mapper = self.forest.mapper();
+        let nb = mapper.n_bins(0);
         // rows by bin; NaN rows (one leaf per tree, reached by the tree walk) get bin `nb`
         let mut rows_of: Vec<Vec<usize>> = vec![Vec::new(); nb + 1];
         for i in 0..x.nrows() {
@@ -681,7 +653,7 @@ impl CausalForest {
             let b = if v.is_nan() {
                 nb
             } else {
-                usize::from(self.mapper.bin_of(0, v)).min(nb - 1)
+                usize::from(mapper.bin_of(0, v)).min(nb - 1)
             };
             rows_of[b].push(i);
         }
@@ -732,7 +704,8 @@ impl CausalForest {
                 let bin = (b < nb).then_some(b as u8);
                 let xrow = x.row(rows[0]);
                 let moments: Vec<(f64, f64)> = self
-                    .trees
+                    .forest
+                    .trees()
                     .iter()
                     .map(|t| t.leaf_binned(bin, xrow))
                     .collect();
@@ -765,9 +738,8 @@ impl CausalForest {
                 let mut all = RowSums::default();
                 for (gi, s) in groups.iter().enumerate() {
                     all.add(s);
-                    let mask = &self.in_half[gi];
                     for (r, &i) in acc.iter_mut().zip(rows) {
-                        if !mask[i] {
+                        if !self.forest.in_half(gi, i) {
                             r.add(s);
                         }
                     }
@@ -817,7 +789,9 @@ impl CausalForest {
         // rows in chunks, trees in the outer loop of a chunk (one tree's nodes stay in cache
         // while it routes the chunk's rows); per row the trees are then read in tree order
         const CHUNK: usize = 128;
-        let nt = self.trees.len();
+        let trees = self.forest.trees();
+        let nt = trees.len();
+        let n_groups = self.forest.n_groups();
         (0..x.nrows().div_ceil(CHUNK))
             .into_par_iter()
             .flat_map_iter(|c| {
@@ -835,10 +809,10 @@ impl CausalForest {
                 let bins: Vec<Option<u8>> = (lo..hi)
                     .map(|i| {
                         let v = x.row(i)[0];
-                        (self.p == 1 && !v.is_nan()).then(|| self.mapper.bin_of(0, v))
+                        (self.p == 1 && !v.is_nan()).then(|| self.forest.mapper().bin_of(0, v))
                     })
                     .collect();
-                for (ti, t) in self.trees.iter().enumerate() {
+                for (ti, t) in trees.iter().enumerate() {
                     for i in lo..hi {
                         leaf[(i - lo) * nt + ti] = t.leaf_binned(bins[i - lo], x.row(i));
                     }
@@ -861,8 +835,8 @@ impl CausalForest {
                         stats.clear();
                         stats_ll.clear();
                         let mut groups = 0usize;
-                        for (gi, mask) in self.in_half.iter().enumerate() {
-                            if oob && mask[i] {
+                        for gi in 0..n_groups {
+                            if oob && self.forest.in_half(gi, i) {
                                 continue;
                             }
                             groups += 1;
@@ -876,7 +850,7 @@ impl CausalForest {
                             // every group saw this row (tiny forests): fall back to all trees
                             stats.extend_from_slice(row);
                             stats_ll.extend_from_slice(row_ll);
-                            groups = self.in_half.len();
+                            groups = n_groups;
                         }
                         let x0 = x.row(i)[0];
                         if let Some(lambda) = local_linear
@@ -1069,69 +1043,21 @@ fn debiased_variance(between: f64, noise: f64, groups: usize) -> f64 {
     c + se * pdf / cdf
 }
 
-/// What every tree of one forest shares: the binned X, the rule and the limits.
-struct Grower<'a> {
-    mapper: &'a BinMapper,
-    data: &'a BinnedMatrix,
+/// The causal forest's prediction strategy: every grown tree keeps the means of T̃ỹ and T̃²
+/// over the honest samples of each leaf ([`leaf_moments`], the pieces of eq. 13), the
+/// local-linear moments when asked for ([`leaf_ll_moments`]), and with one effect modifier
+/// the leaves as intervals of x; the leaf samples themselves are dropped.
+struct MomentStrategy<'a> {
     rule: &'a MomentRule<'a>,
-    params: &'a TreeParams,
-    cfg: &'a ForestConfig,
     /// Local-linear forests: the effect modifier of every training row.
     ll_x: Option<&'a [f64]>,
+    /// One effect modifier: its number of bins.
+    one_feature_bins: Option<usize>,
 }
 
-impl Grower<'_> {
-    /// Splits a tree's subsample `sub` for honesty: a random `honesty_fraction` of it
-    /// chooses the splits, the rest populates the leaves (all of it does both without
-    /// honesty).
-    fn honest_split(
-        &self,
-        mut sub: Vec<u32>,
-        r: &mut rand_chacha::ChaCha8Rng,
-    ) -> (Vec<u32>, Option<Vec<u32>>) {
-        if self.cfg.honesty {
-            sub.shuffle(r);
-            let k = ((sub.len() as f64 * self.cfg.honesty_fraction).round() as usize)
-                .clamp(1, sub.len() - 1);
-            let est = sub.split_off(k);
-            (sub, Some(est))
-        } else {
-            (sub, None)
-        }
-    }
-
-    /// The trees of several growers that differ only in their limits (the leaf sizes of a
-    /// tuning grid) on the same rows: each equal to the tree `grow_tree` grows with its limits alone, with the
-    /// nodes they have in common grown once ([`cautraj_learn::tree::grow_trees`]).
-    fn grow_leaf_sizes(
-        growers: &[Grower<'_>],
-        split_rows: &[u32],
-        est_rows: Option<&[u32]>,
-        tseed: u64,
-    ) -> Vec<CausalTree> {
-        let Some(g) = growers.first() else {
-            return Vec::new();
-        };
-        let params: Vec<TreeParams> = growers.iter().map(|g| g.params.clone()).collect();
-        grow_trees(
-            g.mapper,
-            g.data,
-            g.rule,
-            split_rows,
-            &params,
-            &GrowOptions {
-                features: None,
-                estimation: est_rows,
-                keep_leaf_samples: true,
-            },
-            &SplitMix64::new(tseed),
-        )
-        .into_iter()
-        .map(|t| g.causal_tree(t))
-        .collect()
-    }
-
-    fn causal_tree(&self, tree: Tree) -> CausalTree {
+impl PredictionStrategy for MomentStrategy<'_> {
+    type Tree = CausalTree;
+    fn precompute(&self, tree: Tree) -> CausalTree {
         let moments = (0..tree.n_leaves())
             .map(|l| leaf_moments(self.rule, tree.leaf_samples(l)))
             .collect();
@@ -1145,7 +1071,7 @@ impl Grower<'_> {
             tree.without_leaf_samples(),
             moments,
             ll,
-            (self.data.n_features() == 1).then(|| self.data.n_bins(0)),
+            self.one_feature_bins,
         )
     }
 }
@@ -1283,18 +1209,24 @@ mod tests {
         assert_eq!(full.jacobian, lean.jacobian);
         assert!(full.se.iter().any(|s| *s > 0.0));
         // bins against raw values, including values between, on and beyond the edges
-        assert!(f.trees.iter().all(|tr| !tr.bin_interval.is_empty()));
+        assert!(
+            f.forest
+                .trees()
+                .iter()
+                .all(|tr| !tr.bin_interval.is_empty())
+        );
         let probes = (-8..=48)
             .map(|k| k as f64 / 4.0 - 0.125)
             .chain([0.0, 2.5, 1e9, -1e9]);
         for v in probes {
-            let b = Some(f.mapper.bin_of(0, v));
-            for tr in &f.trees {
+            let b = Some(f.forest.mapper().bin_of(0, v));
+            for tr in f.forest.trees() {
                 assert_eq!(tr.leaf_binned(b, &[v]), tr.leaf(&[v]), "value {v}");
             }
         }
         let nan = [f64::NAN];
-        assert_eq!(f.trees[0].leaf_binned(None, &nan), f.trees[0].leaf(&nan));
+        let t0 = &f.forest.trees()[0];
+        assert_eq!(t0.leaf_binned(None, &nan), t0.leaf(&nan));
         // prediction of many rows (one per bin, then copied) equals row by row, NaN included
         let mut xp = x.clone();
         xp.set(7, 0, f64::NAN);
