@@ -7,7 +7,7 @@
 //! single-thread cost of each stage by `benches/stage_costs.rs`.
 
 use cautraj_causal::analysis::NuisanceConfig;
-use cautraj_causal::dml::{RegressorNuisance, Ridge, residualise};
+use cautraj_causal::dml::{Ridge, residualise};
 use cautraj_causal::forest::{CausalForest, ForestConfig};
 use cautraj_causal::{CausalConfig, DmlEstimator, analyse, synthetic};
 use cautraj_core::EffectEstimator;
@@ -38,7 +38,7 @@ fn causal_forest(c: &mut Criterion) {
     cols.extend((0..p.w.ncols()).map(|j| p.w.column(j)));
     let refs: Vec<&[f64]> = cols.iter().map(|c| c.as_slice()).collect();
     let feats = cautraj_core::Mat::from_columns(&refs).unwrap();
-    let ridge = RegressorNuisance(Ridge { lambda: 1.0 }, "ridge");
+    let ridge = Ridge { lambda: 1.0 };
     let res = residualise(&p.y, &p.t, feats.as_ref(), &ridge, &ridge, 5, 1).unwrap();
     let mut g = c.benchmark_group("causal_forest");
     g.sample_size(10);

@@ -4,16 +4,18 @@
 //! warnings.
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 use cautraj_core::{
-    EffectEstimate, EffectEstimator, EffectProblem, EstimateError, FeatureTable, Mat, MatRef,
+    DoseResponse, DynRegressor, EffectEstimate, EffectEstimator, EffectProblem, EstimateError,
+    FeatureTable, Mat, MatRef, Refutation, RefuteSpec, TuningPoint,
 };
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::dml::{
-    DmlConfig, FinalStage, Nuisance, RegressorNuisance, Residuals, Ridge, final_stage,
-    forest_fixed_ate, linear_final, residualise,
+    DmlConfig, FinalStage, Residuals, Ridge, final_stage, forest_fixed_ate, linear_final,
+    residualise,
 };
 use crate::error::CausalError;
 use crate::gps::{GpsConfig, gps_estimate};
@@ -71,17 +73,14 @@ impl Default for NuisanceConfig {
 
 impl NuisanceConfig {
     /// The learner object; `seed` seeds stochastic learners.
-    pub fn learner(&self, seed: u64) -> Box<dyn Nuisance> {
+    pub fn learner(&self, seed: u64) -> Box<dyn DynRegressor> {
         match self {
-            NuisanceConfig::Ridge { lambda } => {
-                Box::new(RegressorNuisance(Ridge { lambda: *lambda }, "ridge"))
-            }
-            NuisanceConfig::Gbm(p) => Box::new(RegressorNuisance(
-                cautraj_learn::GradientBoosting::new(cautraj_learn::GbmParams {
+            NuisanceConfig::Ridge { lambda } => Box::new(Ridge { lambda: *lambda }),
+            NuisanceConfig::Gbm(p) => Box::new(cautraj_learn::GradientBoosting::new(
+                cautraj_learn::GbmParams {
                     seed: p.seed ^ seed,
                     ..p.clone()
-                }),
-                "gradient_boosting",
+                },
             )),
         }
     }
@@ -459,6 +458,37 @@ pub fn analyse_with_progress(
     cfg: &CausalConfig,
     progress: &(dyn Fn(Progress<'_>) + Sync),
 ) -> Result<Analysis, CausalError> {
+    analyse_with_estimators(table, treatments, cfg, &Estimators::default(), progress)
+}
+
+/// Estimators of the caller's own for [`analyse_with_estimators`]; each `None` keeps the
+/// built-in one of the configuration.
+#[derive(Clone, Default)]
+pub struct Estimators<'a> {
+    /// The average-effect estimator (built-in: [`GpsEstimator`]); the analysis keeps its
+    /// ATE, dose–response curve and placebo refutations.
+    pub average: Option<&'a dyn EffectEstimator>,
+    /// The conditional-effect estimator (built-in: [`DmlEstimator`]), whose per-row effects
+    /// feed the prior; the analysis keeps everything its estimate carries.
+    pub conditional: Option<&'a dyn EffectEstimator>,
+    /// The built-in DML's nuisance learner for E[y | X, W] and E[T | X, W] (any regressor;
+    /// `None`: `cfg.nuisance`, seeded per treatment). It serves every treatment and refit
+    /// as given, so a stochastic one should be seeded by the caller.
+    pub nuisance: Option<Arc<dyn DynRegressor>>,
+}
+
+/// [`analyse_with_progress`] with estimators of the caller's own. Every treatment's
+/// effects come through the [`EffectEstimator`] trait: the analysis builds the
+/// [`EffectProblem`] (analysis scale; X the effect modifiers, W the graph's adjustment
+/// set), asks each estimator for its estimate with the configured refuters
+/// ([`EffectEstimator::estimate_refuted`]) and summarises what comes back.
+pub fn analyse_with_estimators(
+    table: &FeatureTable,
+    treatments: &[&str],
+    cfg: &CausalConfig,
+    estimators: &Estimators<'_>,
+    progress: &(dyn Fn(Progress<'_>) + Sync),
+) -> Result<Analysis, CausalError> {
     let graph = cfg.graph.graph();
     let names: Vec<&str> = if treatments.is_empty() {
         cautraj_core::table::TREATMENTS.to_vec()
@@ -533,9 +563,7 @@ pub fn analyse_with_progress(
             .map(|s| scaled(s))
             .collect::<Result<_, _>>()?;
         let xrefs: Vec<&[f64]> = xcols.iter().map(|c| c.as_slice()).collect();
-        let frefs: Vec<&[f64]> = xcols.iter().chain(&wcols).map(|c| c.as_slice()).collect();
         let x = Mat::from_columns(&xrefs).map_err(|e| CausalError::Shape(e.to_string()))?;
-        let feats = Mat::from_columns(&frefs).map_err(|e| CausalError::Shape(e.to_string()))?;
         let escale = EffectScale {
             kind: cfg.scale,
             y: y_scale,
@@ -544,139 +572,78 @@ pub fn analyse_with_progress(
         let raw_factor = escale.to_raw_factor();
         let correlation = pearson(t_raw, y_raw);
 
-        step("gps");
-        let g = gps_estimate(&t, feats.as_ref(), &y, &cfg.gps, seed)?;
-        let gps_ate = Effect {
-            estimate: g.ate,
-            lower: g.lower,
-            upper: g.upper,
+        // the problem as the estimators see it: X, then W, each column on the analysis scale
+        let wrefs: Vec<&[f64]> = wcols.iter().map(|c| c.as_slice()).collect();
+        let w = if wrefs.is_empty() {
+            Mat::zeros(0, 0)
+        } else {
+            Mat::from_columns(&wrefs).map_err(|e| CausalError::Shape(e.to_string()))?
+        };
+        let problem = EffectProblem {
+            treatment: tname.to_string(),
+            y: y.clone(),
+            t: t.clone(),
+            x,
+            x_names: x_names.clone(),
+            w,
+            w_names: w_names.clone(),
         };
         let rc = &cfg.refute;
-        let gps_plac = |kind: PlaceboKind, s: u64| -> Result<Option<PlaceboSummary>, CausalError> {
-            if rc.placebo == 0 {
-                return Ok(None);
-            }
-            let e = gps_placebo(&t, feats.as_ref(), &y, &cfg.gps, rc.placebo, kind, s)?;
-            Ok(Some(summarise_placebo(kind, g.ate, e, rc.level)))
-        };
-        step("gps placebo");
-        let gps_placebo_perm = gps_plac(PlaceboKind::Permutation, seed ^ 1)?;
-        let gps_placebo_noise = if rc.placebo_noise {
-            gps_plac(PlaceboKind::Noise, seed ^ 2)?
-        } else {
-            None
-        };
+        let spec = RefuteSpec { seed, ..rc.spec() };
 
-        step("dml nuisances");
-        let learner = cfg.nuisance.learner(seed);
-        let res = residualise(
-            &y,
-            &t,
-            feats.as_ref(),
-            learner.as_ref(),
-            learner.as_ref(),
-            cfg.dml.folds,
+        step("gps");
+        let built_in_gps = GpsEstimator {
+            config: cfg.gps.clone(),
             seed,
+        };
+        let gps_est: &dyn EffectEstimator = estimators.average.unwrap_or(&built_in_gps);
+        let g = gps_est.estimate_refuted(
+            &problem,
+            &RefuteSpec {
+                random_common_cause: 0,
+                subset: 0,
+                ..spec.clone()
+            },
         )?;
-        step("dml final stage");
-        let fit = final_stage(x.as_ref(), &res, &cfg.dml, seed)?;
-        let tuned = crate::forest::ForestConfig {
-            min_leaf: fit.min_leaf.unwrap_or(cfg.dml.forest.min_leaf),
-            sample_fraction: fit
-                .sample_fraction
-                .unwrap_or(cfg.dml.forest.sample_fraction),
-            local_linear: fit.local_linear,
-            ..cfg.dml.forest.clone()
+        let gps_ate = Effect {
+            estimate: g.ate,
+            lower: g.ate_lower,
+            upper: g.ate_upper,
         };
-        let stage = match cfg.dml.final_stage {
-            FinalStage::Forest => PlaceboStage::Forest(crate::forest::ForestConfig {
-                n_trees: cfg.refute.placebo_trees.max(2),
-                ..tuned.clone()
-            }),
-            FinalStage::Linear => PlaceboStage::Linear,
+        let placebo_of = |e: &EffectEstimate, kind: PlaceboKind, name: &str| {
+            e.refutation(name)
+                .map(|r| summarise_placebo(kind, e.ate, r.effects.clone(), rc.level))
         };
-        // the refuters' statistic is the ATE: the forest refit skips the pointwise
-        // variances (`forest_fixed_ate` equals `forest_fixed(..).ate` bit for bit)
-        let refit_ate = |xm: MatRef<'_>, r: &Residuals, s: u64| -> Result<f64, CausalError> {
-            match cfg.dml.final_stage {
-                FinalStage::Forest => forest_fixed_ate(xm, r, &tuned, cfg.dml.level, s),
-                FinalStage::Linear => Ok(linear_final(xm, r, cfg.dml.level)?.ate),
-            }
-        };
-        step("dml placebo");
-        let dml_plac = |kind: PlaceboKind, s: u64| -> Result<Option<PlaceboSummary>, CausalError> {
-            if rc.placebo == 0 {
-                return Ok(None);
-            }
-            let e = dml_placebo(
-                x.as_ref(),
-                &t,
-                &res,
-                &stage,
-                cfg.dml.level,
-                rc.placebo,
-                kind,
-                s,
-            )?;
-            Ok(Some(summarise_placebo(kind, fit.ate, e, rc.level)))
-        };
-        let dml_placebo_perm = dml_plac(PlaceboKind::Permutation, seed ^ 3)?;
-        let dml_placebo_noise = if rc.placebo_noise {
-            dml_plac(PlaceboKind::Noise, seed ^ 4)?
-        } else {
-            None
-        };
+        let gps_placebo_perm = placebo_of(
+            &g,
+            PlaceboKind::Permutation,
+            Refutation::PLACEBO_PERMUTATION,
+        );
+        let gps_placebo_noise = placebo_of(&g, PlaceboKind::Noise, Refutation::PLACEBO_NOISE);
 
-        step("random common cause");
-        let rcc = if rc.random_common_cause > 0 {
-            let mut e = Vec::new();
-            for r in 0..rc.random_common_cause {
-                let f2 = with_random_column(feats.as_ref(), seed, r);
-                let s = sub_seed(seed, 0xCC, r as u64);
-                let r2 = residualise(
-                    &y,
-                    &t,
-                    f2.as_ref(),
-                    learner.as_ref(),
-                    learner.as_ref(),
-                    cfg.dml.folds,
-                    s,
-                )?;
-                e.push(refit_ate(x.as_ref(), &r2, s)?);
-            }
-            Some(summarise_refit(
-                "random_common_cause",
-                fit.ate,
-                fit.ate_se,
-                e,
-            ))
-        } else {
-            None
+        step("dml");
+        let built_in_dml = DmlEstimator {
+            dml: cfg.dml.clone(),
+            nuisance: cfg.nuisance.clone(),
+            seed,
+            placebo_trees: rc.placebo_trees,
+            learner: estimators.nuisance.clone(),
         };
-        step("data subset");
-        let sub = if rc.subset > 0 {
-            let mut e = Vec::new();
-            for r in 0..rc.subset {
-                let idx = subset_rows(n, rc.subset_fraction, seed, r);
-                let pick = |v: &[f64]| idx.iter().map(|&i| v[i]).collect::<Vec<_>>();
-                let s = sub_seed(seed, 0x5B, r as u64);
-                let fs = feats.as_ref().select_rows(&idx);
-                let xs = x.as_ref().select_rows(&idx);
-                let r2 = residualise(
-                    &pick(&y),
-                    &pick(&t),
-                    fs.as_ref(),
-                    learner.as_ref(),
-                    learner.as_ref(),
-                    cfg.dml.folds,
-                    s,
-                )?;
-                e.push(refit_ate(xs.as_ref(), &r2, s)?);
-            }
-            Some(summarise_refit("data_subset", fit.ate, fit.ate_se, e))
-        } else {
-            None
+        let dml_est: &dyn EffectEstimator = estimators.conditional.unwrap_or(&built_in_dml);
+        let fit = dml_est.estimate_refuted(&problem, &spec)?;
+        let ate_se = fit.ate_se.unwrap_or(f64::NAN);
+        let refit_of = |name: &str| {
+            fit.refutation(name)
+                .map(|r| summarise_refit(name, fit.ate, ate_se, r.effects.clone()))
         };
+        let dml_placebo_perm = placebo_of(
+            &fit,
+            PlaceboKind::Permutation,
+            Refutation::PLACEBO_PERMUTATION,
+        );
+        let dml_placebo_noise = placebo_of(&fit, PlaceboKind::Noise, Refutation::PLACEBO_NOISE);
+        let rcc = refit_of(Refutation::RANDOM_COMMON_CAUSE);
+        let sub = refit_of(Refutation::DATA_SUBSET);
 
         let dml_ate = Effect {
             estimate: fit.ate,
@@ -696,7 +663,9 @@ pub fn analyse_with_progress(
         }
         // weak identification: the adjustment set predicts T almost exactly, so the effect
         // rests on the little variation left in T̃ = T − E[T | X, W] (poor overlap)
-        let r2_t = r2(&t, &res.t_res);
+        let r2_t = fit
+            .diagnostic(DmlEstimator::R2_TREATMENT)
+            .unwrap_or(f64::NAN);
         warnings.extend(weak_identification(tname, r2_t));
         for (what, p) in [("GPS", &gps_placebo_perm), ("DML", &dml_placebo_perm)] {
             if let Some(p) = p
@@ -708,6 +677,23 @@ pub fn analyse_with_progress(
                 ));
             }
         }
+        let dose = g.dose_response.clone().unwrap_or_default();
+        let setting = |tp: &TuningPoint, name: &str| {
+            tp.settings
+                .iter()
+                .find(|(n, _)| n == name)
+                .map_or(f64::NAN, |(_, v)| *v)
+        };
+        let tuning = fit
+            .tuning
+            .iter()
+            .map(|tp| crate::dml::TuneScore {
+                min_leaf: setting(tp, "min_leaf") as usize,
+                sample_fraction: setting(tp, "sample_fraction"),
+                r_loss: tp.score,
+                r_loss_local_linear: tp.alt_score,
+            })
+            .collect();
         let effects = TreatmentEffects {
             treatment: tname.to_string(),
             x: x_names,
@@ -718,36 +704,36 @@ pub fn analyse_with_progress(
             gps: GpsSummary {
                 ate: gps_ate,
                 ate_raw: gps_ate.scaled(raw_factor),
-                grid: g.grid,
-                mu: g.mu,
-                mu_lower: g.mu_lower,
-                mu_upper: g.mu_upper,
+                grid: dose.grid,
+                mu: dose.mu,
+                mu_lower: dose.lower,
+                mu_upper: dose.upper,
                 placebo: gps_placebo_perm,
                 placebo_noise: gps_placebo_noise,
             },
             dml: DmlSummary {
                 method: fit.method.clone(),
-                nuisance: learner.name(),
+                nuisance: fit.learner.clone().unwrap_or_default(),
                 ate: dml_ate,
                 ate_raw: dml_ate.scaled(raw_factor),
-                ate_se: fit.ate_se,
-                mean_theta: fit.mean_theta,
-                min_leaf: fit.min_leaf,
-                sample_fraction: fit.sample_fraction,
-                tuning: fit.tuning.clone(),
-                r_loss: fit.r_loss,
-                r2_outcome: r2(&y, &res.y_res),
+                ate_se,
+                mean_theta: fit.diagnostic(DmlEstimator::MEAN_THETA).unwrap_or(f64::NAN),
+                min_leaf: fit.diagnostic(DmlEstimator::MIN_LEAF).map(|v| v as usize),
+                sample_fraction: fit.diagnostic(DmlEstimator::SAMPLE_FRACTION),
+                tuning,
+                r_loss: fit.diagnostic(DmlEstimator::R_LOSS).unwrap_or(f64::NAN),
+                r2_outcome: fit.diagnostic(DmlEstimator::R2_OUTCOME).unwrap_or(f64::NAN),
                 r2_treatment: r2_t,
-                cate: CateSummary::of(&fit.theta, &fit.lower, &fit.upper),
+                cate: CateSummary::of(&fit.cate, &fit.cate_lower, &fit.cate_upper),
                 placebo: dml_placebo_perm,
                 placebo_noise: dml_placebo_noise,
                 random_common_cause: rcc,
                 subset: sub,
             },
             cate: CateColumns {
-                theta: fit.theta,
-                lower: fit.lower,
-                upper: fit.upper,
+                theta: fit.cate,
+                lower: fit.cate_lower,
+                upper: fit.cate_upper,
             },
         };
         step("done");
@@ -776,8 +762,9 @@ pub fn analyse_with_progress(
     })
 }
 
-/// GPS as an [`EffectEstimator`]: the problem's X and W together are the GPS covariates;
-/// the problem is used on its own scale.
+/// GPS (eqs. 7–10) as an [`EffectEstimator`]: the problem's X and W together are the GPS
+/// covariates; the problem is used on its own scale. Its estimate carries the dose–response
+/// curve; its refutations are the placebo refits of the GPS ATE.
 #[derive(Debug, Clone, Default)]
 pub struct GpsEstimator {
     pub config: GpsConfig,
@@ -799,54 +786,262 @@ fn problem_features(p: &EffectProblem) -> Result<Mat, CausalError> {
 
 impl EffectEstimator for GpsEstimator {
     fn estimate(&self, problem: &EffectProblem) -> Result<EffectEstimate, EstimateError> {
+        self.estimate_refuted(problem, &RefuteSpec::none())
+    }
+
+    /// Placebo refits of the GPS ATE (permutation, and noise with `placebo_noise`); the
+    /// random common cause and the data subset do not apply to it and are skipped.
+    fn estimate_refuted(
+        &self,
+        problem: &EffectProblem,
+        spec: &RefuteSpec,
+    ) -> Result<EffectEstimate, EstimateError> {
         if problem.y.is_empty() {
             return Err(EstimateError::Empty);
         }
         let f = problem_features(problem)?;
-        let g = gps_estimate(&problem.t, f.as_ref(), &problem.y, &self.config, self.seed)?;
-        Ok(EffectEstimate {
-            method: "gps".into(),
-            ate: g.ate,
-            ate_lower: g.lower,
-            ate_upper: g.upper,
-            cate: Vec::new(),
-            cate_lower: Vec::new(),
-            cate_upper: Vec::new(),
-        })
+        let (t, y) = (&problem.t, &problem.y);
+        let g = gps_estimate(t, f.as_ref(), y, &self.config, self.seed)?;
+        let mut est = EffectEstimate::average("gps", g.ate, g.lower, g.upper);
+        est.dose_response = Some(DoseResponse {
+            grid: g.grid,
+            mu: g.mu,
+            lower: g.mu_lower,
+            upper: g.mu_upper,
+        });
+        let kinds = [
+            (
+                PlaceboKind::Permutation,
+                Refutation::PLACEBO_PERMUTATION,
+                1,
+                true,
+            ),
+            (
+                PlaceboKind::Noise,
+                Refutation::PLACEBO_NOISE,
+                2,
+                spec.placebo_noise,
+            ),
+        ];
+        for (kind, name, stream, on) in kinds {
+            if spec.placebo > 0 && on {
+                let e = gps_placebo(
+                    t,
+                    f.as_ref(),
+                    y,
+                    &self.config,
+                    spec.placebo,
+                    kind,
+                    spec.seed ^ stream,
+                )?;
+                est.refutations.push(Refutation {
+                    kind: name.into(),
+                    real: g.ate,
+                    effects: e,
+                });
+            }
+        }
+        Ok(est)
     }
 }
 
-/// DML (causal forest or linear final stage) as an [`EffectEstimator`], on the problem's
-/// own scale.
-#[derive(Debug, Clone, Default)]
+/// DML (causal forest or linear final stage, eqs. 11–13) as an [`EffectEstimator`], on the
+/// problem's own scale. Its estimate carries the per-row effects, the ATE's standard error,
+/// the nuisance learner's name, the out-of-fold R² of both nuisances, the R-loss, the tuned
+/// leaf size and sample fraction with the tuning grid's scores, and, refuted, the four
+/// refuters of `cautraj effects` (the placebo refits reuse the outcome nuisance).
+#[derive(Clone)]
 pub struct DmlEstimator {
     pub dml: DmlConfig,
     pub nuisance: NuisanceConfig,
     pub seed: u64,
+    /// Trees of the forest in placebo refits ([`RefuteConfig::placebo_trees`]).
+    pub placebo_trees: usize,
+    /// The caller's own nuisance learner, used as given (`None`: `nuisance`, seeded by
+    /// `seed`).
+    pub learner: Option<Arc<dyn DynRegressor>>,
+}
+
+impl Default for DmlEstimator {
+    fn default() -> Self {
+        Self {
+            dml: DmlConfig::default(),
+            nuisance: NuisanceConfig::default(),
+            seed: 0,
+            placebo_trees: RefuteConfig::default().placebo_trees,
+            learner: None,
+        }
+    }
+}
+
+impl std::fmt::Debug for DmlEstimator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("DmlEstimator")
+            .field("dml", &self.dml)
+            .field("nuisance", &self.nuisance)
+            .field("seed", &self.seed)
+            .field("placebo_trees", &self.placebo_trees)
+            .field(
+                "learner",
+                &self.learner.as_ref().map(|l| l.regressor_name()),
+            )
+            .finish()
+    }
+}
+
+impl DmlEstimator {
+    /// Diagnostic names of its estimates.
+    pub const R2_OUTCOME: &'static str = "r2_outcome";
+    pub const R2_TREATMENT: &'static str = "r2_treatment";
+    pub const R_LOSS: &'static str = "r_loss";
+    pub const MEAN_THETA: &'static str = "mean_theta";
+    pub const MIN_LEAF: &'static str = "min_leaf";
+    pub const SAMPLE_FRACTION: &'static str = "sample_fraction";
 }
 
 impl EffectEstimator for DmlEstimator {
     fn estimate(&self, problem: &EffectProblem) -> Result<EffectEstimate, EstimateError> {
+        self.estimate_refuted(problem, &RefuteSpec::none())
+    }
+
+    fn estimate_refuted(
+        &self,
+        problem: &EffectProblem,
+        spec: &RefuteSpec,
+    ) -> Result<EffectEstimate, EstimateError> {
         if problem.y.is_empty() {
             return Err(EstimateError::Empty);
         }
-        let f = problem_features(problem)?;
+        let feats = problem_features(problem)?;
         if problem.x.ncols() == 0 && self.dml.final_stage == FinalStage::Forest {
             return Err(EstimateError::Shape(
                 "the causal forest needs at least one X column".into(),
             ));
         }
-        let learner = self.nuisance.learner(self.seed);
-        let res = residualise(
-            &problem.y,
-            &problem.t,
-            f.as_ref(),
-            learner.as_ref(),
-            learner.as_ref(),
-            self.dml.folds,
-            self.seed,
-        )?;
-        let fit = final_stage(problem.x.as_ref(), &res, &self.dml, self.seed)?;
+        let (x, y, t) = (problem.x.as_ref(), &problem.y, &problem.t);
+        let n = y.len();
+        let configured;
+        let learner: &dyn DynRegressor = match &self.learner {
+            Some(l) => l.as_ref(),
+            None => {
+                configured = self.nuisance.learner(self.seed);
+                configured.as_ref()
+            }
+        };
+        let folds = self.dml.folds;
+        let res = residualise(y, t, feats.as_ref(), learner, learner, folds, self.seed)?;
+        let fit = final_stage(x, &res, &self.dml, self.seed)?;
+        let tuned = crate::forest::ForestConfig {
+            min_leaf: fit.min_leaf.unwrap_or(self.dml.forest.min_leaf),
+            sample_fraction: fit
+                .sample_fraction
+                .unwrap_or(self.dml.forest.sample_fraction),
+            local_linear: fit.local_linear,
+            ..self.dml.forest.clone()
+        };
+        let stage = match self.dml.final_stage {
+            FinalStage::Forest => PlaceboStage::Forest(crate::forest::ForestConfig {
+                n_trees: self.placebo_trees.max(2),
+                ..tuned.clone()
+            }),
+            FinalStage::Linear => PlaceboStage::Linear,
+        };
+        // the refuters' statistic is the ATE: the forest refit skips the pointwise
+        // variances (`forest_fixed_ate` equals `forest_fixed(..).ate` bit for bit)
+        let refit_ate = |xm: MatRef<'_>, r: &Residuals, s: u64| -> Result<f64, CausalError> {
+            match self.dml.final_stage {
+                FinalStage::Forest => forest_fixed_ate(xm, r, &tuned, self.dml.level, s),
+                FinalStage::Linear => Ok(linear_final(xm, r, self.dml.level)?.ate),
+            }
+        };
+        let mut refutations = Vec::new();
+        let kinds = [
+            (
+                PlaceboKind::Permutation,
+                Refutation::PLACEBO_PERMUTATION,
+                3,
+                true,
+            ),
+            (
+                PlaceboKind::Noise,
+                Refutation::PLACEBO_NOISE,
+                4,
+                spec.placebo_noise,
+            ),
+        ];
+        for (kind, name, stream, on) in kinds {
+            if spec.placebo > 0 && on {
+                let e = dml_placebo(
+                    x,
+                    t,
+                    &res,
+                    &stage,
+                    self.dml.level,
+                    spec.placebo,
+                    kind,
+                    spec.seed ^ stream,
+                )?;
+                refutations.push(Refutation {
+                    kind: name.into(),
+                    real: fit.ate,
+                    effects: e,
+                });
+            }
+        }
+        if spec.random_common_cause > 0 {
+            let mut e = Vec::new();
+            for r in 0..spec.random_common_cause {
+                let f2 = with_random_column(feats.as_ref(), spec.seed, r);
+                let s = sub_seed(spec.seed, 0xCC, r as u64);
+                let r2 = residualise(y, t, f2.as_ref(), learner, learner, folds, s)?;
+                e.push(refit_ate(x, &r2, s)?);
+            }
+            refutations.push(Refutation {
+                kind: Refutation::RANDOM_COMMON_CAUSE.into(),
+                real: fit.ate,
+                effects: e,
+            });
+        }
+        if spec.subset > 0 {
+            let mut e = Vec::new();
+            for r in 0..spec.subset {
+                let idx = subset_rows(n, spec.subset_fraction, spec.seed, r);
+                let pick = |v: &[f64]| idx.iter().map(|&i| v[i]).collect::<Vec<_>>();
+                let s = sub_seed(spec.seed, 0x5B, r as u64);
+                let fs = feats.as_ref().select_rows(&idx);
+                let xs = x.select_rows(&idx);
+                let r2 = residualise(&pick(y), &pick(t), fs.as_ref(), learner, learner, folds, s)?;
+                e.push(refit_ate(xs.as_ref(), &r2, s)?);
+            }
+            refutations.push(Refutation {
+                kind: Refutation::DATA_SUBSET.into(),
+                real: fit.ate,
+                effects: e,
+            });
+        }
+        let mut diagnostics = BTreeMap::new();
+        diagnostics.insert(Self::R2_OUTCOME.to_string(), r2(y, &res.y_res));
+        diagnostics.insert(Self::R2_TREATMENT.to_string(), r2(t, &res.t_res));
+        diagnostics.insert(Self::R_LOSS.to_string(), fit.r_loss);
+        diagnostics.insert(Self::MEAN_THETA.to_string(), fit.mean_theta);
+        if let Some(m) = fit.min_leaf {
+            diagnostics.insert(Self::MIN_LEAF.to_string(), m as f64);
+        }
+        if let Some(f) = fit.sample_fraction {
+            diagnostics.insert(Self::SAMPLE_FRACTION.to_string(), f);
+        }
+        let tuning = fit
+            .tuning
+            .iter()
+            .map(|s| TuningPoint {
+                settings: vec![
+                    (Self::MIN_LEAF.to_string(), s.min_leaf as f64),
+                    (Self::SAMPLE_FRACTION.to_string(), s.sample_fraction),
+                ],
+                score: s.r_loss,
+                alt_score: s.r_loss_local_linear,
+            })
+            .collect();
         Ok(EffectEstimate {
             method: fit.method,
             ate: fit.ate,
@@ -855,6 +1050,12 @@ impl EffectEstimator for DmlEstimator {
             cate: fit.theta,
             cate_lower: fit.lower,
             cate_upper: fit.upper,
+            ate_se: Some(fit.ate_se),
+            learner: Some(learner.regressor_name()),
+            dose_response: None,
+            diagnostics,
+            tuning,
+            refutations,
         })
     }
 }
@@ -961,6 +1162,7 @@ mod tests {
                 ..DmlConfig::default()
             },
             seed: 1,
+            ..DmlEstimator::default()
         };
         let e = dml.estimate(&p).unwrap();
         assert_eq!(e.cate.len(), 600);

@@ -2,7 +2,7 @@
 //! two final stages (causal forest, LinearDML), with leaf size and sample fraction of the
 //! forest chosen by out-of-fold R-loss.
 
-use cautraj_core::{FitError, Mat, MatRef, Predict, Regressor};
+use cautraj_core::{DynRegressor, FitError, Mat, MatRef, Predict, Regressor};
 use nalgebra::DMatrix;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -11,44 +11,25 @@ use crate::error::CausalError;
 use crate::forest::{CausalForest, ForestConfig, fold_assignment};
 use crate::linalg::{lstsq, mean, norm_quantile, pinv_sym, sd};
 
-/// A learner for the nuisance functions E[y | X, W] and E[T | X, W].
-pub trait Nuisance: Send + Sync {
-    /// Fits on the training rows and predicts the test rows.
-    fn fit_predict(
-        &self,
-        x_train: MatRef<'_>,
-        y_train: &[f64],
-        x_test: MatRef<'_>,
-    ) -> Result<Vec<f64>, CausalError>;
-    fn name(&self) -> String;
-}
-
-/// Any [`cautraj_core::Regressor`] is a nuisance learner.
-pub struct RegressorNuisance<R>(pub R, pub &'static str);
-
-impl<R: Regressor> Nuisance for RegressorNuisance<R> {
-    fn fit_predict(
-        &self,
-        x_train: MatRef<'_>,
-        y_train: &[f64],
-        x_test: MatRef<'_>,
-    ) -> Result<Vec<f64>, CausalError> {
-        let m = self
-            .0
-            .fit(x_train, y_train)
-            .map_err(|e| CausalError::Nuisance(e.to_string()))?;
-        let p = m.predict(x_test);
-        if p.len() != x_test.nrows() || p.iter().any(|v| !v.is_finite()) {
-            return Err(CausalError::Nuisance(format!(
-                "{} returned invalid predictions",
-                self.1
-            )));
-        }
-        Ok(p)
+/// Fits `learner` on the training rows and predicts the test rows, checking that every
+/// prediction is there and finite (the nuisance step of eq. 11 with any regressor).
+pub fn fit_predict_nuisance(
+    learner: &dyn DynRegressor,
+    x_train: MatRef<'_>,
+    y_train: &[f64],
+    x_test: MatRef<'_>,
+) -> Result<Vec<f64>, CausalError> {
+    let m = learner
+        .fit_boxed(x_train, y_train)
+        .map_err(|e| CausalError::Nuisance(e.to_string()))?;
+    let p = m.predict(x_test);
+    if p.len() != x_test.nrows() || p.iter().any(|v| !v.is_finite()) {
+        return Err(CausalError::Nuisance(format!(
+            "{} returned invalid predictions",
+            learner.regressor_name()
+        )));
     }
-    fn name(&self) -> String {
-        self.1.to_string()
-    }
+    Ok(p)
 }
 
 /// Ridge regression on standardised features with an unpenalised intercept — a cheap,
@@ -83,6 +64,9 @@ impl Predict for RidgeModel {
 
 impl Regressor for Ridge {
     type Model = RidgeModel;
+    fn name(&self) -> String {
+        "ridge".into()
+    }
     #[allow(clippy::needless_range_loop)]
     fn fit(&self, x: MatRef<'_>, y: &[f64]) -> Result<RidgeModel, FitError> {
         let (n, p) = (x.nrows(), x.ncols());
@@ -153,7 +137,7 @@ impl Regressor for Ridge {
 /// fitted on the other folds (the DML sample splitting that removes own-observation
 /// overfitting bias), by learn's one cross-fitting loop ([`cautraj_learn::cross_fit_by`]).
 pub fn cross_fit_nuisance(
-    learner: &dyn Nuisance,
+    learner: &dyn DynRegressor,
     features: MatRef<'_>,
     target: &[f64],
     folds: &[usize],
@@ -171,7 +155,7 @@ pub fn cross_fit_nuisance(
             let xtr = features.select_rows(train);
             let xte = features.select_rows(test);
             let ytr: Vec<f64> = train.iter().map(|&i| target[i]).collect();
-            learner.fit_predict(xtr.as_ref(), &ytr, xte.as_ref())
+            fit_predict_nuisance(learner, xtr.as_ref(), &ytr, xte.as_ref())
         },
         |_| CausalError::TooFewRows {
             got: n,
@@ -219,8 +203,8 @@ pub fn residualise(
     y: &[f64],
     t: &[f64],
     features: MatRef<'_>,
-    outcome: &dyn Nuisance,
-    treatment: &dyn Nuisance,
+    outcome: &dyn DynRegressor,
+    treatment: &dyn DynRegressor,
     k: usize,
     seed: u64,
 ) -> Result<Residuals, CausalError> {
@@ -778,7 +762,7 @@ mod tests {
     #[test]
     fn linear_dml_recovers_a_linear_cate() {
         let (x, f, y, t, th) = plm(800, 2);
-        let ridge = RegressorNuisance(Ridge { lambda: 1e-3 }, "ridge");
+        let ridge = Ridge { lambda: 1e-3 };
         let res = residualise(&y, &t, f.as_ref(), &ridge, &ridge, 5, 1).unwrap();
         let fit = linear_final(x.as_ref(), &res, 0.95).unwrap();
         assert!((fit.ate - 2.0).abs() < 0.1, "ate {}", fit.ate);
@@ -810,7 +794,7 @@ mod tests {
     #[test]
     fn forest_dml_recovers_the_ate_and_tunes() {
         let (x, f, y, t, th) = plm(800, 4);
-        let ridge = RegressorNuisance(Ridge { lambda: 1e-3 }, "ridge");
+        let ridge = Ridge { lambda: 1e-3 };
         let res = residualise(&y, &t, f.as_ref(), &ridge, &ridge, 5, 1).unwrap();
         let cfg = small_forest_config(None);
         let fit = forest_final(x.as_ref(), &res, &cfg, 3).unwrap();
@@ -832,7 +816,7 @@ mod tests {
     #[test]
     fn tuning_takes_local_linear_only_when_it_is_clearly_better() {
         let (x, f, y, t, th) = plm(1500, 6);
-        let ridge = RegressorNuisance(Ridge { lambda: 1e-3 }, "ridge");
+        let ridge = Ridge { lambda: 1e-3 };
         let res = residualise(&y, &t, f.as_ref(), &ridge, &ridge, 5, 1).unwrap();
         let cfg = small_forest_config(Some(0.1));
         let fit = forest_final(x.as_ref(), &res, &cfg, 3).unwrap();
@@ -883,7 +867,7 @@ mod tests {
     #[test]
     fn placebo_statistic_equals_the_full_fit_ate() {
         let (x, f, y, t, _) = plm(400, 6);
-        let ridge = RegressorNuisance(Ridge { lambda: 1e-3 }, "ridge");
+        let ridge = Ridge { lambda: 1e-3 };
         let res = residualise(&y, &t, f.as_ref(), &ridge, &ridge, 5, 1).unwrap();
         let fc = ForestConfig {
             n_trees: 40,

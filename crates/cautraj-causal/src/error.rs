@@ -34,6 +34,16 @@ pub enum CausalError {
     Singular(String),
     #[error("nuisance model failed: {0}")]
     Nuisance(String),
+    /// An [`cautraj_core::EffectEstimator`] failed (the analysis reaches every estimator,
+    /// its own included, through the trait).
+    #[error("{0}")]
+    Estimator(cautraj_core::EstimateError),
+}
+
+impl From<cautraj_core::EstimateError> for CausalError {
+    fn from(e: cautraj_core::EstimateError) -> Self {
+        CausalError::Estimator(e)
+    }
 }
 
 impl From<CausalError> for cautraj_core::EstimateError {

@@ -42,9 +42,10 @@ pub mod synthetic;
 pub use error::CausalError;
 
 pub use analysis::{
-    Analysis, AteScales, CateColumns, CausalConfig, DmlEstimator, DmlSummary, Effect, GpsEstimator,
-    GpsSummary, NuisanceConfig, Progress, TreatmentEffects, analyse, analyse_with_progress,
-    ate_on_scales, stage1_modifiers, table3_modifiers,
+    Analysis, AteScales, CateColumns, CausalConfig, DmlEstimator, DmlSummary, Effect, Estimators,
+    GpsEstimator, GpsSummary, NuisanceConfig, Progress, TreatmentEffects, analyse,
+    analyse_with_estimators, analyse_with_progress, ate_on_scales, stage1_modifiers,
+    table3_modifiers,
 };
 pub use dml::{DmlConfig, FinalStage, TuneConfig};
 pub use forest::{CausalForest, ForestConfig};

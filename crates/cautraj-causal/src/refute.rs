@@ -61,6 +61,21 @@ impl Default for RefuteConfig {
     }
 }
 
+impl RefuteConfig {
+    /// The estimator-facing part: which refuters run and how often (seed 0; the analysis
+    /// sets each treatment's).
+    pub fn spec(&self) -> cautraj_core::RefuteSpec {
+        cautraj_core::RefuteSpec {
+            placebo: self.placebo,
+            placebo_noise: self.placebo_noise,
+            random_common_cause: self.random_common_cause,
+            subset: self.subset,
+            subset_fraction: self.subset_fraction,
+            seed: 0,
+        }
+    }
+}
+
 /// The distribution of placebo effects next to the real one.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlaceboSummary {

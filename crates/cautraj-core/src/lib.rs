@@ -31,6 +31,10 @@
 //!         let gap = (a.s - b.s).abs() - 0.5 * (a.length + b.length);
 //!         (-gap.max(0.0) / 10.0).exp()
 //!     }
+//!     // what a planner's reference path keeps clear of: a bump around the vehicle
+//!     fn potential(&self, v: &VehicleState, s: f64, d: f64) -> f64 {
+//!         (-((s - v.s) / 10.0).powi(2) - ((d - v.d) / 2.0).powi(2)).exp()
+//!     }
 //! }
 //! let car = |s: f64| VehicleState {
 //!     t: 0.0, s, d: 0.0, vs: 25.0, vd: 0.0, a_s: 0.0, a_d: 0.0,
@@ -56,14 +60,17 @@ pub mod stats;
 pub mod table;
 pub mod types;
 
-pub use effect::{EffectEstimate, EffectEstimator, EffectProblem, EstimateError};
+pub use effect::{
+    DoseResponse, EffectEstimate, EffectEstimator, EffectProblem, EstimateError, Refutation,
+    RefuteSpec, TuningPoint,
+};
 pub use lane_change::{
     CaseId, CompletionRule, LaneChange, Role, STAGE1_SECONDS, STAGE3_SECONDS, Side, Stage,
 };
-pub use learn::{FitError, Predict, Regressor};
+pub use learn::{DynRegressor, FitError, Predict, Regressor};
 pub use matrix::{Mat, MatRef, ShapeError};
 pub use plan::{Plan, PlanError, PlanStep, Planner, Scenario, SolverStats, SvTrajectory};
-pub use risk::InteractionRisk;
+pub use risk::{InteractionRisk, SharedRisk};
 pub use source::{ReadUnit, SourceError, SourceUnit, TrajectorySource};
 pub use table::{FeatureTable, TableError};
 pub use types::{

@@ -144,6 +144,9 @@ impl Predict for AnyModel {
 
 impl Regressor for ModelConfig {
     type Model = AnyModel;
+    fn name(&self) -> String {
+        self.kind().to_string()
+    }
     fn fit(&self, x: MatRef<'_>, y: &[f64]) -> Result<AnyModel, FitError> {
         fit_model(self, x, y)
     }

@@ -414,6 +414,9 @@ impl GradientBoosting {
 
 impl Regressor for GradientBoosting {
     type Model = GbmModel;
+    fn name(&self) -> String {
+        "gradient_boosting".into()
+    }
     fn fit(&self, x: MatRef<'_>, y: &[f64]) -> Result<GbmModel, FitError> {
         crate::awake::with_pool_awake(|awake| self.fit_impl(x, y, None, awake))
     }

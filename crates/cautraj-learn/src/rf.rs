@@ -134,6 +134,9 @@ impl RandomForest {
 
 impl Regressor for RandomForest {
     type Model = RfModel;
+    fn name(&self) -> String {
+        "random_forest".into()
+    }
     fn fit(&self, x: MatRef<'_>, y: &[f64]) -> Result<RfModel, FitError> {
         self.fit_impl(x, y, None)
     }

@@ -150,6 +150,9 @@ pub struct SvrFitStats {
 
 impl Regressor for Svr {
     type Model = SvrModel;
+    fn name(&self) -> String {
+        "svr".into()
+    }
     fn fit(&self, x: MatRef<'_>, y: &[f64]) -> Result<SvrModel, FitError> {
         self.fit_with_stats(x, y).map(|(m, _)| m)
     }

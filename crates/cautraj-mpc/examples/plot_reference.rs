@@ -1,7 +1,7 @@
 //! What it teaches: how the potential-field reference path is chosen (paper eqs. 26–28).
 //! The lattice search builds candidate lane changes (minimum-jerk quintics of several
 //! lateral durations, end offsets and end speeds), scores each on the risk field of the
-//! surrounding vehicles (cautraj-risk's `GaussianField`, eq. 26) plus the attraction to the
+//! surrounding vehicles (the potential of cautraj-risk's default `InteractionStrength`, a `GaussianField`, eq. 26) plus the attraction to the
 //! destination (eq. 27) and a comfort term, and takes the valley of `E_sum` (eq. 28).
 //!
 //! The figure shows the field of the surrounding vehicles at mid-window as a heat map, with
@@ -16,10 +16,11 @@ use std::error::Error;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use cautraj_core::InteractionRisk;
 use cautraj_mpc::example::left_lane_change;
 use cautraj_mpc::reference::{lattice_path, state_at};
 use cautraj_mpc::{LatticeConfig, ReferencePath};
-use cautraj_risk::{Field, GaussianField};
+use cautraj_risk::InteractionStrength;
 use plotters::prelude::*;
 
 fn main() -> Result<(), Box<dyn Error>> {
@@ -30,7 +31,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     );
     // an FT 30 m ahead: close enough for its field to shape the choice
     let sc = left_lane_change(30, 30.0);
-    let field = GaussianField::default();
+    let field = InteractionStrength::default();
     let cfg = LatticeConfig::default();
     let chosen = lattice_path(&sc, &cfg, &field)?;
     let mut candidates: Vec<ReferencePath> = Vec::new();

@@ -21,8 +21,9 @@
 //! `δ_0 = atan(L ψ̇ / v)`. Starting from `δ_0 = 0` instead (the earlier behaviour) makes the
 //! first step of a lane change already under way a steering jump.
 
+use cautraj_core::SharedRisk;
 use cautraj_core::{Plan, PlanError, PlanStep, Planner, Scenario, VehicleState};
-use cautraj_risk::{AnyField, GaussianField};
+use cautraj_risk::{AnyField, InteractionStrength};
 use serde::{Deserialize, Serialize};
 
 use crate::config::MpcConfig;
@@ -77,6 +78,11 @@ pub struct BaselineConfig {
     /// `δ ≈ L a_lat / v²`, so weights on `δ` and `Δδ` that mean the same lateral comfort at
     /// every speed scale with `v⁴`. `None`: the weights as given.
     pub steering_weight_speed: Option<f64>,
+    /// The risk model whose potential the reference path avoids (eq. 26); `None`:
+    /// [`InteractionStrength::default`]. Set by the caller, not read from a settings file:
+    /// a run passes its one model, the one its `y` and its IS metrics are computed with.
+    #[serde(skip)]
+    pub risk: Option<SharedRisk>,
 }
 
 impl Default for BaselineConfig {
@@ -89,6 +95,7 @@ impl Default for BaselineConfig {
             initial_input: InitialInput::FromMotion,
             euler_consistent: true,
             steering_weight_speed: None,
+            risk: None,
         }
     }
 }
@@ -262,15 +269,16 @@ pub struct BaselineOutcome {
 #[derive(Debug, Clone, PartialEq)]
 pub struct BaselineMpc {
     pub config: BaselineConfig,
-    /// The risk field of the reference path's potential (eq. 26).
-    pub field: AnyField,
+    /// The risk model whose potential the reference path avoids (eq. 26):
+    /// [`BaselineConfig::risk`] or its default.
+    pub risk: SharedRisk,
 }
 
 impl Default for BaselineMpc {
     fn default() -> Self {
         Self {
             config: BaselineConfig::default(),
-            field: AnyField::Gaussian(GaussianField::default()),
+            risk: SharedRisk::new(InteractionStrength::default()),
         }
     }
 }
@@ -296,16 +304,23 @@ impl BaselineMpc {
                 "wheelbase_ratio must be in (0, 1), got {r}"
             )));
         }
-        Ok(Self {
-            config,
-            field: AnyField::Gaussian(GaussianField::default()),
-        })
+        let risk = config
+            .risk
+            .clone()
+            .unwrap_or_else(|| SharedRisk::new(InteractionStrength::default()));
+        Ok(Self { config, risk })
     }
 
-    /// The same planner over another risk field.
-    pub fn with_field(mut self, field: AnyField) -> Self {
-        self.field = field;
+    /// The same planner over another risk model.
+    pub fn with_risk(mut self, risk: SharedRisk) -> Self {
+        self.config.risk = Some(risk.clone());
+        self.risk = risk;
         self
+    }
+
+    /// The same planner over the interaction strength of another risk field.
+    pub fn with_field(self, field: AnyField) -> Self {
+        self.with_risk(SharedRisk::new(InteractionStrength::new(field)))
     }
 
     /// The MPC configuration used for `scenario` (Δt from the scenario, wheelbase from the
@@ -368,7 +383,7 @@ impl BaselineMpc {
     /// differ in their costs (e.g. eq. 41's weights) can share it through
     /// [`Self::plan_first_on`].
     pub fn reference_for(&self, scenario: &Scenario) -> Result<ReferencePath, MpcError> {
-        reference_path(scenario, &self.config.reference, &self.field)
+        reference_path(scenario, &self.config.reference, &*self.risk)
     }
 
     /// [`Self::plan_first`] tracking `path`, which must be [`Self::reference_for`] of

@@ -9,7 +9,7 @@ use cautraj_mpc::reference::{
 use cautraj_mpc::{
     MpcError, ReferenceConfig, ReferenceKind, ReferencePath, WindowEnd, case_window, reference_path,
 };
-use cautraj_risk::GaussianField;
+use cautraj_risk::InteractionStrength;
 use cautraj_risk::fixtures::{SyntheticCase, scenario_fixtures};
 
 const KINDS: [ReferenceKind; 2] = [ReferenceKind::Lattice, ReferenceKind::Greedy];
@@ -26,7 +26,7 @@ fn config(kind: ReferenceKind) -> ReferenceConfig {
 }
 
 fn path(sc: &Scenario, cfg: &ReferenceConfig) -> Result<ReferencePath, MpcError> {
-    reference_path(sc, cfg, &GaussianField::default())
+    reference_path(sc, cfg, &InteractionStrength::default())
 }
 
 fn paths() -> Vec<(String, Scenario, ReferencePath)> {

@@ -56,7 +56,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         lcs,
         &table,
         &oracle,
-        &risk,
+        &cautraj_core::SharedRisk::new(risk),
+        &Default::default(),
         &settings,
         &Silent,
     )?;

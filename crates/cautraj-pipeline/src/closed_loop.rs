@@ -7,10 +7,12 @@
 use std::str::FromStr;
 use std::time::Instant;
 
-use cautraj_core::{FeatureTable, InteractionRisk, LaneChange, Planner, Recording, Role};
+use cautraj_core::{
+    FeatureTable, InteractionRisk, LaneChange, Planner, Recording, Role, SharedRisk,
+};
 use cautraj_mpc::{BaselineMpc, CaseWindow, QuinticPlanner, WindowEnd, case_window};
 use cautraj_prior::evaluate::{TrajMetrics, human_trace, metrics};
-use cautraj_prior::{CausalConfig, CausalMpc, PriorWeights, SvWeights, match_rows};
+use cautraj_prior::{CausalMpc, CausalMpcConfig, PriorWeights, SvWeights, match_rows};
 use cautraj_sim::{
     CaseMetrics, ClosedLoopCase, ClosedLoopConfig, ClosedLoopRun, ClosedLoopSummary,
     CollisionEvent, Goal, Handover,
@@ -70,7 +72,7 @@ pub struct ClosedLoopSettings {
     pub closed_loop: ClosedLoopConfig,
     /// The causal planner's configuration; its `baseline` field also configures the
     /// baseline planner (as in `plan --cases`).
-    pub causal: CausalConfig,
+    pub causal: CausalMpcConfig,
     /// The quintic reference planner (as in `plan --cases`).
     pub quintic: QuinticPlanner,
     /// Where each case's planning window ends (as in `plan --cases`; default: the lateral
@@ -426,10 +428,15 @@ pub fn compare_planners(
     recordings: Option<&[Recording]>,
     table: &FeatureTable,
     prior: Option<&PriorWeights>,
-    risk: &dyn InteractionRisk,
+    risk: &SharedRisk,
     settings: &ClosedLoopSettings,
     observer: &dyn Observer,
 ) -> Comparison {
+    // the planners' reference path avoids the potential of the same model that scores them
+    let mut settings = settings.clone();
+    settings.causal.baseline.risk = Some(risk.clone());
+    let settings = &settings;
+    let risk: &dyn InteractionRisk = &**risk;
     let mut runs = vec![replay_all(cases, recordings, risk, settings)];
     let mut skipped = Vec::new();
     let mut baseline: Option<PlannerRuns> = None;

@@ -27,7 +27,7 @@
 //! position deviation).
 
 use cautraj_causal::CausalConfig;
-use cautraj_core::{FeatureTable, InteractionRisk, LaneChange, Planner};
+use cautraj_core::{FeatureTable, InteractionRisk, LaneChange, Planner, SharedRisk};
 use cautraj_learn::rng::SplitMix64;
 use cautraj_mpc::{CaseWindow, Information, QuinticPlanner, WindowEnd, case_window_with};
 use cautraj_prior::{
@@ -59,7 +59,7 @@ pub struct ArmSettings {
     pub grid: GainGrid,
     /// The causal MPC (its `target` is the one of `uniform`, `permuted`, `oracle` and the
     /// `literal_mapping` arm; `tuned` and `grid_min` run for both safe-gap and literal).
-    pub planner: cautraj_prior::CausalConfig,
+    pub planner: cautraj_prior::CausalMpcConfig,
     /// Name of the baseline's configuration in `planner.baseline` (`tuned`: the default
     /// human-like weights; `paper`: [`cautraj_mpc::Weights::paper_like`], the under-damped
     /// kind of baseline the paper's figures show), reported in every row.
@@ -112,7 +112,7 @@ impl Default for ArmSettings {
                 validation_fraction: 1.0,
                 ..GainGrid::default()
             },
-            planner: cautraj_prior::CausalConfig::default(),
+            planner: cautraj_prior::CausalMpcConfig::default(),
             baseline: "tuned".into(),
             window: WindowEnd::Settle,
             information: vec![Information::Av, Information::Destination],
@@ -252,16 +252,29 @@ pub const MIN_CASES: usize = 80;
 /// with `cases` (from [`oracle_theta`]; all `None` for data without truth, which drops the
 /// oracle arm); `table` must hold a row for every case (matched by case id). Progress: one
 /// step per planned test or validation case per information setting, stage `arms`.
+/// `risk` is the run's one risk model (metrics and reference paths); `estimators` the
+/// caller's estimators or nuisance learner for the training split's analysis (default:
+/// those of `settings.causal`).
+#[allow(clippy::too_many_arguments)]
 pub fn run_arms(
     behaviour: &str,
     cases: &[LaneChange],
     table: &FeatureTable,
     oracle: &[Option<[f64; 3]>],
-    risk: &dyn InteractionRisk,
+    risk: &SharedRisk,
+    estimators: &cautraj_causal::Estimators<'_>,
     settings: &ArmSettings,
     observer: &dyn Observer,
 ) -> Result<ArmsRun, PipelineError> {
     let n = cases.len();
+    // every planner of the experiment avoids the potential of the run's one risk model
+    let planner_cfg = cautraj_prior::CausalMpcConfig {
+        baseline: cautraj_mpc::BaselineConfig {
+            risk: Some(risk.clone()),
+            ..settings.planner.baseline.clone()
+        },
+        ..settings.planner.clone()
+    };
     if oracle.len() != n {
         return Err(PipelineError::Config(format!(
             "oracle effects for {} cases, but {n} cases",
@@ -303,7 +316,13 @@ pub fn run_arms(
     // the analysis and the prior see the training split only
     observer.start("arms: causal analysis (training split)", None);
     let train_table = table.select_rows(&train.iter().map(|&i| rows[i]).collect::<Vec<_>>());
-    let analysis = cautraj_causal::analyse(&train_table, &PRIOR_TREATMENTS, &settings.causal)?;
+    let analysis = cautraj_causal::analyse_with_estimators(
+        &train_table,
+        &PRIOR_TREATMENTS,
+        &settings.causal,
+        estimators,
+        &|_| {},
+    )?;
     let (prior, rmse) = train_prior(&train_table, &analysis.cate_table(true), &settings.prior)?;
     observer.finish();
     let theta_of = |i: usize| -> Result<[f64; 3], PipelineError> {
@@ -355,11 +374,11 @@ pub fn run_arms(
         );
         // both targets in one search: their α0 = 0 points are the same problems
         let targets = [TargetMode::SafeGap, TargetMode::Literal];
-        let cfgs: Vec<cautraj_prior::CausalConfig> = targets
+        let cfgs: Vec<cautraj_prior::CausalMpcConfig> = targets
             .iter()
-            .map(|&target| cautraj_prior::CausalConfig {
+            .map(|&target| cautraj_prior::CausalMpcConfig {
                 target,
-                ..settings.planner.clone()
+                ..planner_cfg.clone()
             })
             .collect();
         let searched: Vec<(TargetMode, GainSearch)> = targets
@@ -459,9 +478,9 @@ pub fn run_arms(
                 s.target
                     .map(|target| {
                         CausalMpc::new(
-                            cautraj_prior::CausalConfig {
+                            cautraj_prior::CausalMpcConfig {
                                 target,
-                                ..settings.planner.clone()
+                                ..planner_cfg.clone()
                             },
                             SvWeights::zero(),
                         )
@@ -469,7 +488,7 @@ pub fn run_arms(
                     .transpose()
             })
             .collect::<Result<_, _>>()?;
-        let base = CausalMpc::new(settings.planner.clone(), SvWeights::zero())?;
+        let base = CausalMpc::new(planner_cfg.clone(), SvWeights::zero())?;
         let per_case: Vec<Vec<Option<Measured>>> = (0..test.len())
             .into_par_iter()
             .map(|k| {
@@ -484,7 +503,7 @@ pub fn run_arms(
                     &perm,
                     oracle[test[k]],
                     has_truth,
-                    risk,
+                    &**risk,
                 );
                 observer.advance(1);
                 r
@@ -712,10 +731,19 @@ mod tests {
             })
             .collect();
         let table = FeatureTable::new();
-        let risk = cautraj_risk::InteractionStrength::default();
+        let risk = SharedRisk::new(cautraj_risk::InteractionStrength::default());
         let s = ArmSettings::default();
         let run = |cases: &[LaneChange], oracle: &[Option<[f64; 3]>], s: &ArmSettings| {
-            run_arms("t", cases, &table, oracle, &risk, s, &crate::Silent)
+            run_arms(
+                "t",
+                cases,
+                &table,
+                oracle,
+                &risk,
+                &Default::default(),
+                s,
+                &crate::Silent,
+            )
         };
         let none = vec![None; cases.len()];
         // oracle of the wrong length

@@ -14,19 +14,22 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
-use cautraj_causal::{Analysis, CausalConfig, GraphVariant, TreatmentEffects};
+use cautraj_causal::{Analysis, CausalConfig, Estimators, GraphVariant, TreatmentEffects};
 use cautraj_core::table::TREATMENTS;
-use cautraj_core::{FeatureTable, LaneChange, Plan, Planner, TrajectorySource, stats};
+use cautraj_core::{
+    DynRegressor, EffectEstimator, FeatureTable, InteractionRisk, LaneChange, Plan, Planner,
+    SharedRisk, TrajectorySource, stats,
+};
 use cautraj_ingest::{Aggregate, ExtractConfig, Extraction, feature_table};
 use cautraj_mpc::{
     BaselineConfig, BaselineMpc, BaselineOutcome, CaseWindow, MpcError, QuinticPlanner, WindowEnd,
     case_window,
 };
 use cautraj_prior::{
-    EvalConfig, Evaluation, GainGrid, GainSearch, PlannerRow, PriorConfig, PriorWeights, RmseTable,
-    TargetMode, evaluate, evaluate_targets, train_prior, tune_gains,
+    EvalConfig, Evaluation, ExtraPlanner, GainGrid, GainSearch, PlannerRow, PriorConfig,
+    PriorWeights, RmseTable, TargetMode, evaluate, evaluate_targets, train_prior, tune_gains,
 };
-use cautraj_risk::{AnyField, FieldKind, InteractionStrength, RiskConfig};
+use cautraj_risk::{FieldKind, RiskConfig};
 use cautraj_sim::{DriverBehaviour, SimConfig, Treatment};
 use serde::{Deserialize, Serialize};
 
@@ -90,6 +93,53 @@ pub struct ReproduceConfig {
     /// Arm settings of the experiment, one run per entry (their seeds are replaced by
     /// [`ReproduceConfig::seed`]).
     pub baselines: Vec<ArmSettings>,
+    /// Parts of the caller's own, plugged in through the core traits.
+    pub plugins: Plugins,
+}
+
+/// Parts of a run supplied by the caller through the core traits alone, replacing or
+/// joining the built-in ones for the whole run (the default: none).
+#[derive(Clone, Default)]
+pub struct Plugins {
+    /// The one risk model of the run ([`InteractionRisk`]): `y` (and so the simulator's
+    /// true effects on it), the evaluation's and the experiment's IS metrics, the closed
+    /// loop's, and the potential every planner's reference path avoids. `None`: the
+    /// interaction strength of the data's lane width.
+    pub risk: Option<SharedRisk>,
+    /// The DML nuisance learner of every analysis, the experiment's included (any
+    /// [`cautraj_core::Regressor`]). `None`: the configured gradient boosting.
+    pub nuisance: Option<Arc<dyn DynRegressor>>,
+    /// The conditional-effect estimator of every analysis (any [`EffectEstimator`]; its
+    /// per-row effects feed the prior). `None`: DML with the causal forest.
+    pub estimator: Option<Arc<dyn EffectEstimator>>,
+    /// Planners evaluated on the held-out cases beside the built-in ones (any
+    /// [`cautraj_core::Planner`]; one planner-table row each).
+    pub planners: Vec<ExtraPlanner>,
+}
+
+impl std::fmt::Debug for Plugins {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Plugins")
+            .field("risk", &self.risk)
+            .field(
+                "nuisance",
+                &self.nuisance.as_ref().map(|n| n.regressor_name()),
+            )
+            .field("estimator", &self.estimator.as_ref().map(|_| "custom"))
+            .field("planners", &self.planners)
+            .finish()
+    }
+}
+
+impl Plugins {
+    /// The analysis's estimators: the plugged ones, the built-in for the rest.
+    pub fn estimators(&self) -> Estimators<'_> {
+        Estimators {
+            average: None,
+            conditional: self.estimator.as_deref(),
+            nuisance: self.nuisance.clone(),
+        }
+    }
 }
 
 impl Default for ReproduceConfig {
@@ -104,6 +154,7 @@ impl Default for ReproduceConfig {
             closed_loop: false,
             behaviours: DriverBehaviour::ALL.to_vec(),
             baselines: vec![ArmSettings::default()],
+            plugins: Plugins::default(),
         }
     }
 }
@@ -156,13 +207,19 @@ pub fn compare_rules(
     default_valid: usize,
     default: &Analysis,
     strict: &Extraction,
-    risk: &InteractionStrength<AnyField>,
+    risk: &dyn InteractionRisk,
     cfg: &CausalConfig,
+    estimators: &Estimators<'_>,
     observer: &dyn Observer,
 ) -> Result<RuleComparison, PipelineError> {
     let strict_an = if strict.lane_changes.len() >= MIN_STRICT_CASES {
         let table = feature_table(&strict.lane_changes, Aggregate::Mean, Some(risk));
-        Some(analyse(&table, &without_refuters(cfg), observer)?)
+        Some(analyse_with(
+            &table,
+            &without_refuters(cfg),
+            estimators,
+            observer,
+        )?)
     } else {
         None
     };
@@ -212,9 +269,19 @@ pub fn analyse(
     cfg: &CausalConfig,
     observer: &dyn Observer,
 ) -> Result<Analysis, PipelineError> {
+    analyse_with(table, cfg, &Estimators::default(), observer)
+}
+
+/// [`analyse`] with estimators of the caller's own (default: those of `cfg`).
+pub fn analyse_with(
+    table: &FeatureTable,
+    cfg: &CausalConfig,
+    estimators: &Estimators<'_>,
+    observer: &dyn Observer,
+) -> Result<Analysis, PipelineError> {
     observer.start("effects", Some(TREATMENTS.len() as u64));
     let done = AtomicU64::new(0);
-    let analysis = cautraj_causal::analyse_with_progress(table, &[], cfg, &|p| {
+    let analysis = cautraj_causal::analyse_with_estimators(table, &[], cfg, estimators, &|p| {
         let now = p.index as u64;
         let before = done.fetch_max(now, Ordering::Relaxed);
         if now > before {
@@ -351,9 +418,9 @@ pub struct Reproduction {
     pub strict: Extraction,
     /// The simulator's true effects per case (`None` for a dataset).
     pub truth: Option<TruthMap>,
-    /// The one interaction-strength model of the data: `y`, the evaluation metrics and the
-    /// experiment use it.
-    pub risk: InteractionStrength<AnyField>,
+    /// The run's one risk model: `y`, the evaluation metrics, the reference paths and the
+    /// experiment use it ([`Plugins::risk`], or the interaction strength of the data).
+    pub risk: SharedRisk,
     /// The feature table of the valid lane changes, with `y`.
     pub table: FeatureTable,
     /// The main analysis (paper-like graph, refuters on).
@@ -546,12 +613,19 @@ pub fn run(cfg: &ReproduceConfig, observer: &dyn Observer) -> Result<Reproductio
     let mut time =
         |name: &str, t0: Instant| timings.push((name.to_string(), t0.elapsed().as_secs_f64()));
     let target = cfg.target_cases();
+    cautraj_prior::check_extra_planners(&cfg.plugins.planners)?;
 
     // 1. data
     let t0 = Instant::now();
     let (source, recordings, extraction, strict, truth, risk) = match &cfg.data {
         DataSource::Simulated => {
-            let risk = crate::risk_for_simulation(&RiskConfig::default(), &crate::sim_config())?;
+            let risk = match &cfg.plugins.risk {
+                Some(r) => r.clone(),
+                None => SharedRisk::new(crate::risk_for_simulation(
+                    &RiskConfig::default(),
+                    &crate::sim_config(),
+                )?),
+            };
             let d = crate::simulate_data_with(
                 &SimConfig {
                     behaviour: cfg.main_behaviour(),
@@ -559,7 +633,7 @@ pub fn run(cfg: &ReproduceConfig, observer: &dyn Observer) -> Result<Reproductio
                 },
                 cfg.seed,
                 target,
-                &risk,
+                &*risk,
                 &cfg.work_dir.join("data"),
                 observer,
             )?;
@@ -582,11 +656,14 @@ pub fn run(cfg: &ReproduceConfig, observer: &dyn Observer) -> Result<Reproductio
                 observer,
             )?;
             let (ex, strict) = (both.remove(0), both.remove(0));
-            let risk = crate::risk_for_cases(
-                FieldKind::Gaussian,
-                &RiskConfig::default(),
-                &ex.lane_changes,
-            )?;
+            let risk = match &cfg.plugins.risk {
+                Some(r) => r.clone(),
+                None => SharedRisk::new(crate::risk_for_cases(
+                    FieldKind::Gaussian,
+                    &RiskConfig::default(),
+                    &ex.lane_changes,
+                )?),
+            };
             let n = ex.recordings;
             (src.describe(), n, ex, strict, None, risk)
         }
@@ -603,7 +680,7 @@ pub fn run(cfg: &ReproduceConfig, observer: &dyn Observer) -> Result<Reproductio
 
     // 2. features and y
     let t0 = Instant::now();
-    let table = feature_table(cases, Aggregate::Mean, Some(&risk));
+    let table = feature_table(cases, Aggregate::Mean, Some(&*risk));
     time("features + y", t0);
 
     // 3. causal effects: the paper-like graph with refuters, the pre-treatment set and the
@@ -614,14 +691,15 @@ pub fn run(cfg: &ReproduceConfig, observer: &dyn Observer) -> Result<Reproductio
         ..Default::default()
     };
     ccfg.refute.placebo = if cfg.quick { 10 } else { 50 };
-    let analysis = analyse(&table, &ccfg, observer)?;
+    let estimators = cfg.plugins.estimators();
+    let analysis = analyse_with(&table, &ccfg, &estimators, observer)?;
     time("causal effects (GPS, DML, refuters)", t0);
     let t0 = Instant::now();
     let pre_cfg = without_refuters(&CausalConfig {
         seed: cfg.seed,
         ..CausalConfig::pre_treatment()
     });
-    let pre_treatment = analyse(&table, &pre_cfg, observer)?;
+    let pre_treatment = analyse_with(&table, &pre_cfg, &estimators, observer)?;
     time("causal effects, pre-treatment adjustment (DML, GPS)", t0);
     let t0 = Instant::now();
     let cross_cfg = CausalConfig {
@@ -629,10 +707,18 @@ pub fn run(cfg: &ReproduceConfig, observer: &dyn Observer) -> Result<Reproductio
         refute: pre_cfg.refute.clone(),
         ..ccfg.clone()
     };
-    let cross_vehicle = analyse(&table, &cross_cfg, observer)?;
+    let cross_vehicle = analyse_with(&table, &cross_cfg, &estimators, observer)?;
     time("causal effects, cross-vehicle graph (DML, GPS)", t0);
     let t0 = Instant::now();
-    let sv_rule = compare_rules(cases.len(), &analysis, &strict, &risk, &ccfg, observer)?;
+    let sv_rule = compare_rules(
+        cases.len(),
+        &analysis,
+        &strict,
+        &*risk,
+        &ccfg,
+        &estimators,
+        observer,
+    )?;
     time("causal effects, strict SV rule (DML, GPS)", t0);
 
     // truth aligned with the table rows, and the stage-2 responses
@@ -673,7 +759,7 @@ pub fn run(cfg: &ReproduceConfig, observer: &dyn Observer) -> Result<Reproductio
         .iter()
         .position(|lc| lc.duration() >= 3.0)
         .unwrap_or(0);
-    let planner = BaselineMpc::new(BaselineConfig::default())?;
+    let planner = BaselineMpc::new(BaselineConfig::default())?.with_risk(risk.clone());
     let window = case_window(&cases[case], WindowEnd::Settle)?;
     let example = ExamplePlan {
         case,
@@ -700,6 +786,7 @@ pub fn run(cfg: &ReproduceConfig, observer: &dyn Observer) -> Result<Reproductio
     // the IS metrics of the evaluation with the data's own risk model, the one of `y`
     let eval_config = EvalConfig {
         risk: Some(risk.clone()),
+        extra_planners: cfg.plugins.planners.clone(),
         ..EvalConfig::default()
     };
     let grid = GainGrid {
@@ -834,7 +921,7 @@ fn run_arms_all(
     ex: &Extraction,
     table: &FeatureTable,
     truth: Option<&TruthMap>,
-    risk: &InteractionStrength<AnyField>,
+    risk: &SharedRisk,
     target: usize,
     observer: &dyn Observer,
 ) -> Result<(Vec<ArmsRun>, Vec<ArmsData>), PipelineError> {
@@ -863,6 +950,7 @@ fn run_arms_all(
                 table,
                 &none,
                 risk,
+                &cfg.plugins.estimators(),
                 settings,
                 observer,
             )?);
@@ -885,7 +973,7 @@ fn run_arms_all(
                 },
                 cfg.seed,
                 target.max(MIN_ARMS_CASES),
-                risk,
+                &**risk,
                 &cfg.work_dir.join(format!("data_{}", b.name())),
                 observer,
             )?)
@@ -900,7 +988,7 @@ fn run_arms_all(
                 let cases = &d.extraction.lane_changes;
                 (
                     cases,
-                    feature_table(cases, Aggregate::Mean, Some(risk)),
+                    feature_table(cases, Aggregate::Mean, Some(&**risk)),
                     oracle_theta(cases, &d.truth),
                 )
             }
@@ -912,6 +1000,7 @@ fn run_arms_all(
                 &t,
                 &oracle,
                 risk,
+                &cfg.plugins.estimators(),
                 settings,
                 observer,
             )?);

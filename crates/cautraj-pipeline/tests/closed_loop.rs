@@ -27,7 +27,7 @@ fn the_replay_and_the_available_planners_run_side_by_side() {
         None,
         &FeatureTable::new(),
         None,
-        &InteractionStrength::default(),
+        &cautraj_core::SharedRisk::new(InteractionStrength::default()),
         &ClosedLoopSettings::default(),
         &Silent,
     );

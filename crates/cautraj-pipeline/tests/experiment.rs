@@ -39,7 +39,8 @@ fn arms(behaviour: DriverBehaviour, seed: u64) -> ArmsRun {
         cases,
         &table,
         &oracle,
-        &risk,
+        &cautraj_core::SharedRisk::new(risk),
+        &Default::default(),
         &settings,
         &Silent,
     )

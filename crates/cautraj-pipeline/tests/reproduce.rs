@@ -58,6 +58,7 @@ fn the_library_reproduction_is_complete_and_matches_the_pinned_numbers() {
         behaviours: vec![DriverBehaviour::LeaderOnly],
         // no experiment arms: the golden numbers below do not depend on them
         baselines: Vec::new(),
+        plugins: Default::default(),
     };
     let rep = run(&cfg, &Silent).unwrap();
 

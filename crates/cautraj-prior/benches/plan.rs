@@ -7,7 +7,7 @@ use std::hint::black_box;
 use cautraj_core::Planner;
 use cautraj_ingest::{ExtractConfig, extract_recording};
 use cautraj_mpc::{QuinticPlanner, WindowEnd, case_window};
-use cautraj_prior::{CausalConfig, CausalMpc, EvalConfig, SvWeights, evaluate};
+use cautraj_prior::{CausalMpc, CausalMpcConfig, EvalConfig, SvWeights, evaluate};
 use cautraj_sim::{SimConfig, simulate_recording, to_recording};
 use criterion::{Criterion, criterion_group, criterion_main};
 
@@ -21,7 +21,7 @@ fn bench(c: &mut Criterion) {
     let lc = &cases[0];
     let steps = case_window(lc, WindowEnd::Settle).unwrap().scenario.steps;
     eprintln!("{} cases; case 0 has {steps} steps", cases.len());
-    let base = CausalMpc::new(CausalConfig::default(), SvWeights::zero()).unwrap();
+    let base = CausalMpc::new(CausalMpcConfig::default(), SvWeights::zero()).unwrap();
     let causal = base
         .with_weights(SvWeights::from_theta([0.2, 0.5, 0.3], 0.2, 1.0))
         .unwrap();

@@ -30,7 +30,7 @@ pub enum TargetMode {
 /// Configuration of [`CausalMpc`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
-pub struct CausalConfig {
+pub struct CausalMpcConfig {
     /// The underlying baseline planner (reference path, MPC weights and limits).
     pub baseline: BaselineConfig,
     pub target: TargetMode,
@@ -41,7 +41,7 @@ pub struct CausalConfig {
     pub time_headway: f64,
 }
 
-impl Default for CausalConfig {
+impl Default for CausalMpcConfig {
     fn default() -> Self {
         Self {
             baseline: BaselineConfig::default(),
@@ -52,7 +52,7 @@ impl Default for CausalConfig {
     }
 }
 
-impl CausalConfig {
+impl CausalMpcConfig {
     pub fn validate(&self) -> Result<(), PriorError> {
         if !(self.standstill_gap.is_finite() && self.standstill_gap >= 0.0) {
             return Err(PriorError::Config(format!(
@@ -112,12 +112,12 @@ pub fn target_position(
 #[derive(Debug, Clone, PartialEq)]
 pub struct CausalMpc {
     pub baseline: BaselineMpc,
-    pub config: CausalConfig,
+    pub config: CausalMpcConfig,
     pub weights: SvWeights,
 }
 
 impl CausalMpc {
-    pub fn new(config: CausalConfig, weights: SvWeights) -> Result<Self, PriorError> {
+    pub fn new(config: CausalMpcConfig, weights: SvWeights) -> Result<Self, PriorError> {
         config.validate()?;
         let all = weights.alpha.iter().chain(&weights.beta);
         if !all.clone().all(|x| x.is_finite() && *x >= 0.0) {
@@ -259,13 +259,13 @@ mod tests {
     fn zero_weights_reproduce_the_baseline_exactly() {
         let s = scenario();
         let base = BaselineMpc::default().plan_detailed(&s).unwrap();
-        let c = CausalMpc::new(CausalConfig::default(), SvWeights::zero()).unwrap();
+        let c = CausalMpc::new(CausalMpcConfig::default(), SvWeights::zero()).unwrap();
         let out = c.plan_detailed(&s).unwrap();
         assert_eq!(out.plan, base.plan);
         assert_eq!(out.rows, base.rows);
         // gains zero but w non-zero is also the baseline
         let c = CausalMpc::new(
-            CausalConfig::default(),
+            CausalMpcConfig::default(),
             SvWeights::from_theta([1.0, 2.0, 3.0], 0.0, 0.0),
         )
         .unwrap();
@@ -286,7 +286,7 @@ mod tests {
     #[test]
     fn a_shared_reference_path_gives_the_same_plans() {
         let s = scenario();
-        let zero = CausalMpc::new(CausalConfig::default(), SvWeights::zero()).unwrap();
+        let zero = CausalMpc::new(CausalMpcConfig::default(), SvWeights::zero()).unwrap();
         let path = zero.baseline.reference_for(&s).unwrap();
         for (target, w) in [
             (TargetMode::SafeGap, SvWeights::zero()),
@@ -300,9 +300,9 @@ mod tests {
             ),
         ] {
             let c = CausalMpc::new(
-                CausalConfig {
+                CausalMpcConfig {
                     target,
-                    ..CausalConfig::default()
+                    ..CausalMpcConfig::default()
                 },
                 w,
             )
@@ -329,7 +329,7 @@ mod tests {
             alpha: [0.0; 3],
             beta: [20.0, 0.0, 0.0],
         };
-        let c = CausalMpc::new(CausalConfig::default(), w).unwrap();
+        let c = CausalMpc::new(CausalMpcConfig::default(), w).unwrap();
         let p = c.plan(&s).unwrap();
         // the extra terms act per step: a prefix is exactly the plan's first steps
         let pre = c.plan_prefix(&s, 6).unwrap();
@@ -357,9 +357,9 @@ mod tests {
         );
         assert_eq!(role_slot("FT"), Some(1));
         assert_eq!(role_slot("xx"), None);
-        let bad = CausalConfig {
+        let bad = CausalMpcConfig {
             time_headway: -1.0,
-            ..CausalConfig::default()
+            ..CausalMpcConfig::default()
         };
         assert!(CausalMpc::new(bad, SvWeights::zero()).is_err());
         let w = SvWeights {
@@ -367,6 +367,6 @@ mod tests {
             alpha: [f64::NAN, 0.0, 0.0],
             beta: [0.0; 3],
         };
-        assert!(CausalMpc::new(CausalConfig::default(), w).is_err());
+        assert!(CausalMpc::new(CausalMpcConfig::default(), w).is_err());
     }
 }

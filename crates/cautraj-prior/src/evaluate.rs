@@ -8,20 +8,21 @@
 //! problem), and compare every plan with the human at the same times.
 
 use std::collections::HashMap;
+use std::sync::Arc;
 use std::time::Instant;
 
 use cautraj_core::{
-    CaseId, FeatureTable, InteractionRisk, LaneChange, Plan, Planner, VehicleState,
+    CaseId, FeatureTable, InteractionRisk, LaneChange, Plan, Planner, SharedRisk, VehicleState,
 };
 use cautraj_mpc::reference::{ReferencePath, boxes_may_overlap};
 pub use cautraj_mpc::{CaseWindow, WindowEnd};
 use cautraj_mpc::{LaneKeeping, QuinticPlanner, case_window};
-use cautraj_risk::{AnyField, InteractionStrength};
+use cautraj_risk::InteractionStrength;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use statrs::distribution::{Binomial, ContinuousCDF, DiscreteCDF, StudentsT};
 
-use crate::causal_mpc::{CausalConfig, CausalMpc, TargetMode};
+use crate::causal_mpc::{CausalMpc, CausalMpcConfig, TargetMode};
 use crate::error::PriorError;
 use crate::prior::{PriorWeights, SvWeights, train_test_split};
 
@@ -230,7 +231,7 @@ pub fn metrics(
 pub struct EvalConfig {
     /// The causal planner's configuration; its `baseline` field also configures the
     /// baseline planner, so both share reference path, weights and limits.
-    pub causal: CausalConfig,
+    pub causal: CausalMpcConfig,
     /// Without a prior: run the causal planner with uniform weights and these gains
     /// (`None`: baseline only).
     pub uniform_gains: Option<(f64, f64)>,
@@ -242,24 +243,94 @@ pub struct EvalConfig {
     pub references: bool,
     /// The quintic reference planner.
     pub quintic: QuinticPlanner,
-    /// The interaction-strength model of the IS metrics, for the human and every planner:
-    /// the data's own, the one its `y` was computed with, so that the metrics and `y`
-    /// agree (`None`: [`InteractionStrength::default`], a 3.75 m lane). Set by the caller,
-    /// not read from a settings file.
+    /// The run's one risk model: the IS metrics of the human and every planner, and the
+    /// potential of the planners' reference path. The data's own, the one its `y` was
+    /// computed with, so that the metrics, the plans and `y` agree (`None`:
+    /// [`InteractionStrength::default`], a 3.75 m lane). Set by the caller, not read from a
+    /// settings file; it replaces whatever `causal.baseline.risk` holds.
     #[serde(skip)]
-    pub risk: Option<InteractionStrength<AnyField>>,
+    pub risk: Option<SharedRisk>,
+    /// Planners of the caller's own, planned on every case through [`Planner`] alone and
+    /// reported beside the built-in ones (one planner-table row each, on the cases where
+    /// it, the human and the baseline all have metrics). Not read from a settings file.
+    #[serde(skip)]
+    pub extra_planners: Vec<ExtraPlanner>,
+}
+
+/// A planner evaluated beside the built-in ones ([`EvalConfig::extra_planners`]).
+#[derive(Clone)]
+pub struct ExtraPlanner {
+    /// Its name in the planner table (not one of [`PLANNERS`]).
+    pub name: String,
+    pub planner: Arc<dyn Planner + Send + Sync>,
+}
+
+/// Extra planners need names of their own: none of [`PLANNERS`], no two alike.
+pub fn check_extra_planners(extra: &[ExtraPlanner]) -> Result<(), PriorError> {
+    for (k, e) in extra.iter().enumerate() {
+        if PLANNERS.contains(&e.name.as_str()) || extra[..k].iter().any(|o| o.name == e.name) {
+            return Err(PriorError::Config(format!(
+                "extra planner name `{}` is taken (built-in names: {})",
+                e.name,
+                PLANNERS.join(", ")
+            )));
+        }
+    }
+    Ok(())
+}
+
+impl ExtraPlanner {
+    pub fn new(name: impl Into<String>, planner: impl Planner + Send + Sync + 'static) -> Self {
+        Self {
+            name: name.into(),
+            planner: Arc::new(planner),
+        }
+    }
+}
+
+impl std::fmt::Debug for ExtraPlanner {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ExtraPlanner")
+            .field("name", &self.name)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Equal when the names agree and the planner is the same instance.
+impl PartialEq for ExtraPlanner {
+    fn eq(&self, other: &Self) -> bool {
+        self.name == other.name && Arc::ptr_eq(&self.planner, &other.planner)
+    }
+}
+
+impl EvalConfig {
+    /// The risk model of the metrics and the reference path ([`EvalConfig::risk`] or the
+    /// default).
+    pub fn risk_model(&self) -> SharedRisk {
+        self.risk
+            .clone()
+            .unwrap_or_else(|| SharedRisk::new(InteractionStrength::default()))
+    }
+    /// `config` with the run's risk model as its reference path's: every causal planner an
+    /// evaluation builds goes through this.
+    pub fn with_risk(&self, config: &CausalMpcConfig) -> CausalMpcConfig {
+        let mut c = config.clone();
+        c.baseline.risk = Some(self.risk_model());
+        c
+    }
 }
 
 impl Default for EvalConfig {
     fn default() -> Self {
         Self {
-            causal: CausalConfig::default(),
+            causal: CausalMpcConfig::default(),
             uniform_gains: None,
             keep_traces: true,
             window: WindowEnd::Settle,
             references: true,
             quintic: QuinticPlanner::default(),
             risk: None,
+            extra_planners: Vec::new(),
         }
     }
 }
@@ -307,6 +378,9 @@ pub struct CaseResult {
     pub quintic: Option<TrajMetrics>,
     #[serde(default)]
     pub lane_keeping: Option<TrajMetrics>,
+    /// The metrics of each of [`EvalConfig::extra_planners`], by name (`None`: it failed).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub extra: Vec<(String, Option<TrajMetrics>)>,
     /// Samples of the planning window, how many of them are stage 2, and whether it ends at
     /// an observed lateral settling.
     #[serde(default)]
@@ -323,7 +397,7 @@ pub struct CaseResult {
 }
 
 impl CaseResult {
-    /// The metrics of a planner of [`PLANNERS`].
+    /// The metrics of a planner of [`PLANNERS`] or of an extra planner, by name.
     pub fn get(&self, planner: &str) -> Option<&TrajMetrics> {
         match planner {
             "human" => self.human.as_ref(),
@@ -331,7 +405,11 @@ impl CaseResult {
             "causal" => self.causal.as_ref(),
             "quintic" => self.quintic.as_ref(),
             "lane_keeping" => self.lane_keeping.as_ref(),
-            _ => None,
+            other => self
+                .extra
+                .iter()
+                .find(|(n, _)| n == other)
+                .and_then(|(_, m)| m.as_ref()),
         }
     }
 }
@@ -796,6 +874,7 @@ fn eval_case(
         causal: None,
         quintic: None,
         lane_keeping: None,
+        extra: Vec::new(),
         samples: 0,
         stage2_samples: 0,
         settled: false,
@@ -856,6 +935,16 @@ fn eval_case(
                 Err(e) => r.errors.push(format!("{name}: {e}")),
             }
         }
+    }
+    for extra in &cfg.extra_planners {
+        let m = match reference_plan(extra.planner.as_ref(), &window, &human, risk) {
+            Ok((m, _)) => Some(m),
+            Err(e) => {
+                r.errors.push(format!("{}: {e}", extra.name));
+                None
+            }
+        };
+        r.extra.push((extra.name.clone(), m));
     }
     causal
         .iter()
@@ -936,20 +1025,18 @@ pub fn evaluate_targets(
     if targets.is_empty() {
         return Err(PriorError::Config("no causal target to evaluate".into()));
     }
+    check_extra_planners(&cfg.extra_planners)?;
     let start = Instant::now();
     let planners = targets
         .iter()
         .map(|&target| {
-            let mut c = cfg.causal.clone();
+            let mut c = cfg.with_risk(&cfg.causal);
             c.target = target;
             CausalMpc::new(c, SvWeights::zero())
         })
         .collect::<Result<Vec<_>, _>>()?;
-    let default_risk = InteractionStrength::default();
-    let risk: &dyn InteractionRisk = match &cfg.risk {
-        Some(r) => r,
-        None => &default_risk,
-    };
+    let shared = cfg.risk_model();
+    let risk: &dyn InteractionRisk = &*shared;
     let weights = case_weights(cases, prior, table, cfg)?;
     let causal_run = prior.is_some() || cfg.uniform_gains.is_some();
     let per_case: Vec<Vec<CaseResult>> = cases
@@ -984,7 +1071,11 @@ pub fn evaluate_targets(
             let results: Vec<CaseResult> = per_case.iter().map(|v| v[k].clone()).collect();
             let failures = count_failures(&results, causal_run, cfg.references);
             let summary = summarise(&results, causal_run);
-            let planners = planner_rows(&results, &table_planners);
+            let mut planners = planner_rows(&results, &table_planners);
+            // each extra planner on its own common cases, so the built-in rows stay the same
+            for e in &cfg.extra_planners {
+                planners.extend(planner_rows(&results, &["human", "baseline", &e.name]).pop());
+            }
             Evaluation {
                 n_cases: cases.len(),
                 causal_run,
@@ -1119,7 +1210,7 @@ pub fn tune_gains(
         .zip(&rows)
         .map(|(lc, r)| Some((case_window(lc, cfg.window).ok()?, theta[(*r)?])))
         .collect();
-    let mut search = search_gains(&windows, &cfg.causal, grid)?;
+    let mut search = search_gains(&windows, &cfg.with_risk(&cfg.causal), grid)?;
     search.validation = validation;
     prior.alpha0 = search.alpha0;
     prior.beta0 = search.beta0;
@@ -1134,7 +1225,7 @@ pub fn tune_gains(
 /// `grid.min_improvement_se`. `validation` of the result is left empty.
 pub fn search_gains(
     windows: &[Option<(CaseWindow, [f64; 3])>],
-    causal_cfg: &CausalConfig,
+    causal_cfg: &CausalMpcConfig,
     grid: &GainGrid,
 ) -> Result<GainSearch, PriorError> {
     let mut v = search_gains_configs(windows, std::slice::from_ref(causal_cfg), grid)?;
@@ -1148,7 +1239,7 @@ pub fn search_gains(
 /// `target` share those grid points' plans.
 pub fn search_gains_configs(
     windows: &[Option<(CaseWindow, [f64; 3])>],
-    causal_cfgs: &[CausalConfig],
+    causal_cfgs: &[CausalMpcConfig],
     grid: &GainGrid,
 ) -> Result<Vec<GainSearch>, PriorError> {
     check_grid(grid)?;
@@ -1162,7 +1253,7 @@ pub fn search_gains_configs(
     // per (configuration, point): the job whose plans it takes (itself unless an earlier
     // configuration plans the same problems)
     let same_but_target = |j: usize, k: usize| {
-        CausalConfig {
+        CausalMpcConfig {
             target: causal_cfgs[k].target,
             ..causal_cfgs[j].clone()
         } == causal_cfgs[k]
@@ -1388,7 +1479,7 @@ mod tests {
                 .unwrap(),
         );
         let cfg = EvalConfig {
-            risk: Some(other.clone()),
+            risk: Some(SharedRisk::new(other.clone())),
             ..base
         };
         let other_is = evaluate(&cases, None, &table, &cfg).unwrap();

@@ -24,12 +24,12 @@
 //! ```
 //! use cautraj_core::Planner;
 //! use cautraj_mpc::example::left_lane_change;
-//! use cautraj_prior::{CausalConfig, CausalMpc, SvWeights};
+//! use cautraj_prior::{CausalMpcConfig, CausalMpc, SvWeights};
 //!
 //! // θ of FO, FT and BT: the FT's speed matters most
 //! let w = SvWeights::from_theta([0.01, -0.03, 0.01], 2.0, 1.0);
 //! assert!((w.w.iter().sum::<f64>() - 1.0).abs() < 1e-12 && (w.w[1] - 0.6).abs() < 1e-12);
-//! let planner = CausalMpc::new(CausalConfig::default(), w).unwrap();
+//! let planner = CausalMpc::new(CausalMpcConfig::default(), w).unwrap();
 //! let plan = planner.plan(&left_lane_change(25, 30.0)).unwrap();
 //! assert_eq!(plan.steps.len(), 26);
 //! ```
@@ -45,13 +45,14 @@ pub mod evaluate;
 pub mod figures;
 pub mod prior;
 
-pub use causal_mpc::{CausalConfig, CausalMpc, TargetMode, role_slot, target_position};
+pub use causal_mpc::{CausalMpc, CausalMpcConfig, TargetMode, role_slot, target_position};
 pub use error::PriorError;
 pub use evaluate::{
-    CaseResult, CaseTraces, CaseWindow, EvalConfig, Evaluation, Failures, GainGrid, GainSearch,
-    MetricSummary, PLANNERS, PlannerRow, TraceRow, TrajMetrics, WindowEnd, evaluate,
-    evaluate_targets, evaluate_with_progress, human_trace, match_rows, metrics, paired_tests,
-    plan_trace, planner_rows, scenario_from_case, search_gains, search_gains_configs, tune_gains,
+    CaseResult, CaseTraces, CaseWindow, EvalConfig, Evaluation, ExtraPlanner, Failures, GainGrid,
+    GainSearch, MetricSummary, PLANNERS, PlannerRow, TraceRow, TrajMetrics, WindowEnd,
+    check_extra_planners, evaluate, evaluate_targets, evaluate_with_progress, human_trace,
+    match_rows, metrics, paired_tests, plan_trace, planner_rows, scenario_from_case, search_gains,
+    search_gains_configs, tune_gains,
 };
 pub use figures::{
     boxplots_svg, evaluation_figures, overlay_cases, overlay_svg, pooled_boxplots_svg,

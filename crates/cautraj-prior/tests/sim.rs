@@ -330,8 +330,8 @@ fn joint_gain_searches_equal_separate_ones() {
         beta0: vec![0.0, 0.3],
         ..GainGrid::default()
     };
-    let cfgs: Vec<cautraj_prior::CausalConfig> = [TargetMode::SafeGap, TargetMode::Literal]
-        .map(|target| cautraj_prior::CausalConfig {
+    let cfgs: Vec<cautraj_prior::CausalMpcConfig> = [TargetMode::SafeGap, TargetMode::Literal]
+        .map(|target| cautraj_prior::CausalMpcConfig {
             target,
             ..Default::default()
         })

@@ -125,4 +125,8 @@ impl<F: Field> InteractionRisk for InteractionStrength<F> {
     fn strength(&self, a: &VehicleState, b: &VehicleState) -> f64 {
         self.interaction(a, b).map_or(0.0, |i| i.is)
     }
+    /// The field's own potential ([`Field::potential`]), the one the strength integrates.
+    fn potential(&self, v: &VehicleState, s: f64, d: f64) -> f64 {
+        self.field.potential(v, s, d)
+    }
 }

@@ -22,6 +22,9 @@ impl InteractionRisk for Proximity {
         let d = (a.s - b.s).hypot(2.0 * (a.d - b.d));
         (-d / 20.0).exp()
     }
+    fn potential(&self, v: &VehicleState, s: f64, d: f64) -> f64 {
+        (-(s - v.s).hypot(2.0 * (d - v.d)) / 20.0).exp()
+    }
 }
 
 /// A left lane change on lanes `[0, W]` → `[W, 2W]`: every vehicle at constant speed, the

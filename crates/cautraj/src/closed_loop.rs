@@ -65,7 +65,7 @@ pub struct ClosedLoopArgs {
     #[arg(long)]
     pub data: Option<String>,
     /// Settings as JSON (fields of `closed_loop` = the simulator's ClosedLoopConfig and
-    /// `causal` = the causal planner's CausalConfig).
+    /// `causal` = the causal planner's CausalMpcConfig).
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// The case drawn in the time–space figure (default: the one with the most handovers).
@@ -655,7 +655,7 @@ mod tests {
             None,
             &FeatureTable::new(),
             None,
-            &InteractionStrength::default(),
+            &cautraj_core::SharedRisk::new(InteractionStrength::default()),
             &settings,
             &cautraj_pipeline::Silent,
         );

@@ -115,7 +115,9 @@ fn run_cases(dir: &Path, a: &PlanArgs) -> Result<()> {
     let table = cautraj_ingest::read_table(&table_path)?;
     // the IS metrics with the risk model `extract` computes `y` with by default: the
     // Gaussian field, its lateral margin from the lane width of all the folder's cases
-    cfg.risk = Some(crate::extract::build_risk("gaussian", None, &cases)?);
+    cfg.risk = Some(cautraj_core::SharedRisk::new(crate::extract::build_risk(
+        "gaussian", None, &cases,
+    )?));
     if let Some(k) = a.case {
         if k >= cases.len() {
             bail!(

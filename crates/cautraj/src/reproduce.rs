@@ -292,6 +292,7 @@ impl ReproduceArgs {
             closed_loop: self.closed_loop,
             behaviours: self.behaviour.behaviours(),
             baselines: self.baseline.presets(),
+            plugins: Default::default(),
         })
     }
 }
@@ -339,7 +340,7 @@ pub fn write_outputs(out: &Path, rep: &Reproduction) -> Result<()> {
         &out.join("extract"),
         &rep.extraction,
         &rep.table,
-        Some(&rep.risk),
+        Some(&*rep.risk),
     )?;
     write_analysis(&out.join("effects"), &rep.table, &rep.analysis)?;
     write_analysis(

@@ -22,8 +22,8 @@
 //! other vehicles the path is close to the straight chord from the start to the
 //! destination: its lateral speed jumps to the chord's at the first step.
 
+use cautraj_core::InteractionRisk;
 use cautraj_core::{Scenario, SvTrajectory, VehicleState};
-use cautraj_risk::Field;
 use serde::{Deserialize, Serialize};
 
 use super::{
@@ -120,7 +120,7 @@ impl GreedyConfig {
 /// Evaluates the candidates of one step (eqs. 26–28 plus the body and road checks).
 struct Probe<'a> {
     cfg: &'a GreedyConfig,
-    field: &'a dyn Field,
+    field: &'a dyn InteractionRisk,
     surrounding: &'a [SvTrajectory],
     /// The surrounding vehicles at `t_next`.
     svs: &'a [SvBox],
@@ -222,7 +222,7 @@ impl Probe<'_> {
 pub fn greedy_path(
     scenario: &Scenario,
     cfg: &GreedyConfig,
-    field: &dyn Field,
+    field: &dyn InteractionRisk,
 ) -> Result<ReferencePath, MpcError> {
     cfg.validate()?;
     validate_scenario(scenario)?;

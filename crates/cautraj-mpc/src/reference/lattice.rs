@@ -33,8 +33,8 @@
 //! S-curve: lateral speed rising from the LCV's own, peaking mid-way, back to zero at the
 //! destination.
 
+use cautraj_core::InteractionRisk;
 use cautraj_core::Scenario;
-use cautraj_risk::Field;
 use serde::{Deserialize, Serialize};
 
 use super::{
@@ -180,7 +180,7 @@ impl Score {
 pub fn lattice_path(
     scenario: &Scenario,
     cfg: &LatticeConfig,
-    field: &dyn Field,
+    field: &dyn InteractionRisk,
 ) -> Result<ReferencePath, MpcError> {
     cfg.validate()?;
     validate_scenario(scenario)?;
@@ -318,7 +318,7 @@ pub fn lattice_path(
 mod tests {
     use super::*;
     use cautraj_core::{SvTrajectory, VehicleState};
-    use cautraj_risk::GaussianField;
+    use cautraj_risk::InteractionStrength;
 
     fn car(t: f64, s: f64, d: f64, vs: f64) -> VehicleState {
         VehicleState {
@@ -349,7 +349,7 @@ mod tests {
 
     #[test]
     fn free_road_gives_the_minimum_jerk_s_curve_to_the_destination() {
-        let field = GaussianField::default();
+        let field = InteractionStrength::default();
         let p = lattice_path(&scenario(vec![]), &LatticeConfig::default(), &field).unwrap();
         assert!(p.reached && p.collision_free);
         let k = p.knots();
@@ -369,7 +369,7 @@ mod tests {
 
     #[test]
     fn a_slow_leader_in_the_original_lane_moves_the_plan() {
-        let field = GaussianField::default();
+        let field = InteractionStrength::default();
         let cfg = LatticeConfig::default();
         // FO 30 m ahead at 14 m/s: the nominal S-curve is still beside the original lane
         // when the LCV reaches it
@@ -402,7 +402,7 @@ mod tests {
 
     #[test]
     fn bad_settings_and_scenarios_are_errors() {
-        let field = GaussianField::default();
+        let field = InteractionStrength::default();
         let cfg = LatticeConfig {
             duration_fractions: vec![1.5],
             ..LatticeConfig::default()

@@ -17,8 +17,8 @@
 pub mod greedy;
 pub mod lattice;
 
+use cautraj_core::InteractionRisk;
 use cautraj_core::{Scenario, VehicleState};
-use cautraj_risk::Field;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{MpcError, check_state};
@@ -117,7 +117,7 @@ impl SvBox {
 /// vehicle's box or leaves the road (the test of [`boxes_may_overlap`]).
 /// `weights` = `(A, w_e, λ, clearance)`.
 pub(crate) fn box_energy(
-    field: &dyn Field,
+    field: &dyn InteractionRisk,
     svs: &[SvBox],
     edges: (f64, f64),
     (qx, qy): (f64, f64),
@@ -144,7 +144,7 @@ pub(crate) fn box_energy(
 pub fn reference_path(
     scenario: &Scenario,
     cfg: &ReferenceConfig,
-    field: &dyn Field,
+    field: &dyn InteractionRisk,
 ) -> Result<ReferencePath, MpcError> {
     match cfg.kind {
         ReferenceKind::Lattice => lattice_path(scenario, &cfg.lattice, field),
