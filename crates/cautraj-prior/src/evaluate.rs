@@ -1472,7 +1472,7 @@ mod tests {
             ..EvalConfig::default()
         };
         let default_is = evaluate(&cases, None, &table, &base).unwrap();
-        // another field: the same trajectories, other IS values
+        // another field: other IS values for the same human trajectory
         let other = InteractionStrength::new(
             cautraj_risk::RiskConfig::default()
                 .build_kind(cautraj_risk::FieldKind::Dsf)
@@ -1495,6 +1495,78 @@ mod tests {
         let w = scenario_from_case(&cases[0], cfg.window).unwrap();
         let h = human_trace(&w.human);
         assert_eq!(human_is(&other_is), metrics(&h, &h, &w, &other, 0).max_is);
+    }
+
+    /// The default interaction strength, counting the potential look-ups of reference paths.
+    #[derive(Default)]
+    struct Counting {
+        inner: InteractionStrength,
+        potentials: std::sync::atomic::AtomicUsize,
+    }
+    impl InteractionRisk for Counting {
+        fn strength(&self, a: &VehicleState, b: &VehicleState) -> f64 {
+            self.inner.strength(a, b)
+        }
+        fn potential(&self, v: &VehicleState, s: f64, d: f64) -> f64 {
+            self.potentials
+                .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            self.inner.potential(v, s, d)
+        }
+    }
+
+    #[test]
+    fn the_planners_reference_path_avoids_the_callers_risk_model() {
+        let cases = vec![
+            cautraj_risk::fixtures::SyntheticCase {
+                bt_offset: -14.0,
+                ..Default::default()
+            }
+            .lane_change(10),
+        ];
+        let counting = Arc::new(Counting::default());
+        let cfg = EvalConfig {
+            references: false,
+            keep_traces: false,
+            uniform_gains: Some((0.0, 0.01)),
+            risk: Some(SharedRisk(counting.clone())),
+            ..EvalConfig::default()
+        };
+        let with = evaluate(&cases, None, &FeatureTable::new(), &cfg).unwrap();
+        let looked_up = counting
+            .potentials
+            .load(std::sync::atomic::Ordering::Relaxed);
+        assert!(
+            looked_up > 0,
+            "the reference path never asked the caller's model"
+        );
+        // the same model uncounted gives the same plans: the wrapper changes nothing else
+        let plain = EvalConfig {
+            risk: None,
+            ..cfg.clone()
+        };
+        let without = evaluate(&cases, None, &FeatureTable::new(), &plain).unwrap();
+        let dev = |e: &Evaluation| e.cases[0].baseline.as_ref().unwrap().pos_dev_mean;
+        assert_eq!(dev(&with), dev(&without));
+        // the gain search plans through the same model
+        let before = counting
+            .potentials
+            .load(std::sync::atomic::Ordering::Relaxed);
+        let windows = vec![Some((
+            scenario_from_case(&cases[0], cfg.window).unwrap(),
+            [0.1; 3],
+        ))];
+        let grid = GainGrid {
+            alpha0: vec![0.0],
+            beta0: vec![0.0, 0.01],
+            ..GainGrid::default()
+        };
+        search_gains(&windows, &cfg.with_risk(&cfg.causal), &grid).unwrap();
+        assert!(
+            counting
+                .potentials
+                .load(std::sync::atomic::Ordering::Relaxed)
+                > before
+        );
     }
 
     fn case(n2: usize) -> LaneChange {
