@@ -33,7 +33,7 @@ use cautraj_mpc::{CaseWindow, Information, QuinticPlanner, WindowEnd, case_windo
 use cautraj_prior::{
     CausalMpc, GainGrid, GainSearch, PRIOR_TREATMENTS, PriorConfig, RmseTable, SvWeights,
     TargetMode, TrajMetrics, human_trace, match_rows, metrics, paired_tests, plan_trace,
-    search_gains_configs, train_prior, train_test_split,
+    search_gains_configs, train_prior_with, train_test_split,
 };
 use cautraj_sim::Treatment;
 use rayon::prelude::*;
@@ -252,9 +252,10 @@ pub const MIN_CASES: usize = 80;
 /// with `cases` (from [`oracle_theta`]; all `None` for data without truth, which drops the
 /// oracle arm); `table` must hold a row for every case (matched by case id). Progress: one
 /// step per planned test or validation case per information setting, stage `arms`.
-/// `risk` is the run's one risk model (metrics and reference paths); `estimators` the
-/// caller's estimators or nuisance learner for the training split's analysis (default:
-/// those of `settings.causal`).
+/// `risk` is the run's one risk model (metrics and reference paths); `plugins` the
+/// caller's estimator, nuisance learner and prior regressor for the training split's
+/// analysis and prior (default: those of `settings`; its risk and planners are not used
+/// here).
 #[allow(clippy::too_many_arguments)]
 pub fn run_arms(
     behaviour: &str,
@@ -262,7 +263,7 @@ pub fn run_arms(
     table: &FeatureTable,
     oracle: &[Option<[f64; 3]>],
     risk: &SharedRisk,
-    estimators: &cautraj_causal::Estimators<'_>,
+    plugins: &crate::reproduce::Plugins,
     settings: &ArmSettings,
     observer: &dyn Observer,
 ) -> Result<ArmsRun, PipelineError> {
@@ -320,10 +321,15 @@ pub fn run_arms(
         &train_table,
         &PRIOR_TREATMENTS,
         &settings.causal,
-        estimators,
+        &plugins.estimators(),
         &|_| {},
     )?;
-    let (prior, rmse) = train_prior(&train_table, &analysis.cate_table(true), &settings.prior)?;
+    let (prior, rmse) = train_prior_with(
+        &train_table,
+        &analysis.cate_table(true),
+        &settings.prior,
+        plugins.prior_model.as_deref(),
+    )?;
     observer.finish();
     let theta_of = |i: usize| -> Result<[f64; 3], PipelineError> {
         let row: Vec<f64> = prior

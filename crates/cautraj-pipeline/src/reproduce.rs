@@ -27,7 +27,7 @@ use cautraj_mpc::{
 };
 use cautraj_prior::{
     EvalConfig, Evaluation, ExtraPlanner, GainGrid, GainSearch, PlannerRow, PriorConfig,
-    PriorWeights, RmseTable, TargetMode, evaluate, evaluate_targets, train_prior, tune_gains,
+    PriorWeights, RmseTable, TargetMode, evaluate, evaluate_targets, train_prior_with, tune_gains,
 };
 use cautraj_risk::{FieldKind, RiskConfig};
 use cautraj_sim::{DriverBehaviour, SimConfig, Treatment};
@@ -111,7 +111,13 @@ pub struct Plugins {
     pub nuisance: Option<Arc<dyn DynRegressor>>,
     /// The conditional-effect estimator of every analysis (any [`EffectEstimator`]; its
     /// per-row effects feed the prior). `None`: DML with the causal forest.
-    pub estimator: Option<Arc<dyn EffectEstimator>>,
+    pub cate_estimator: Option<Arc<dyn EffectEstimator>>,
+    /// The average-effect estimator of every analysis. `None`: GPS.
+    pub ate_estimator: Option<Arc<dyn EffectEstimator>>,
+    /// The regressor of the prior's three models, the experiment's included (any
+    /// [`cautraj_core::Regressor`]; the RMSE table still compares the built-in ones).
+    /// `None`: the configured gradient boosting.
+    pub prior_model: Option<Arc<dyn DynRegressor>>,
     /// Planners evaluated on the held-out cases beside the built-in ones (any
     /// [`cautraj_core::Planner`]; one planner-table row each).
     pub planners: Vec<ExtraPlanner>,
@@ -125,7 +131,18 @@ impl std::fmt::Debug for Plugins {
                 "nuisance",
                 &self.nuisance.as_ref().map(|n| n.regressor_name()),
             )
-            .field("estimator", &self.estimator.as_ref().map(|_| "custom"))
+            .field(
+                "cate_estimator",
+                &self.cate_estimator.as_ref().map(|_| "custom"),
+            )
+            .field(
+                "ate_estimator",
+                &self.ate_estimator.as_ref().map(|_| "custom"),
+            )
+            .field(
+                "prior_model",
+                &self.prior_model.as_ref().map(|n| n.regressor_name()),
+            )
             .field("planners", &self.planners)
             .finish()
     }
@@ -135,8 +152,8 @@ impl Plugins {
     /// The analysis's estimators: the plugged ones, the built-in for the rest.
     pub fn estimators(&self) -> Estimators<'_> {
         Estimators {
-            average: None,
-            conditional: self.estimator.as_deref(),
+            average: self.ate_estimator.as_deref(),
+            conditional: self.cate_estimator.as_deref(),
             nuisance: self.nuisance.clone(),
         }
     }
@@ -777,7 +794,12 @@ pub fn run(cfg: &ReproduceConfig, observer: &dyn Observer) -> Result<Reproductio
         ..PriorConfig::default()
     };
     observer.start("prior", None);
-    let (mut prior, rmse) = train_prior(&table, &analysis.cate_table(true), &pcfg)?;
+    let (mut prior, rmse) = train_prior_with(
+        &table,
+        &analysis.cate_table(true),
+        &pcfg,
+        cfg.plugins.prior_model.as_deref(),
+    )?;
     time(
         "prior: regressors (75/25 + 5-fold RMSE table, saved models)",
         t0,
@@ -950,7 +972,7 @@ fn run_arms_all(
                 table,
                 &none,
                 risk,
-                &cfg.plugins.estimators(),
+                &cfg.plugins,
                 settings,
                 observer,
             )?);
@@ -1000,7 +1022,7 @@ fn run_arms_all(
                 &t,
                 &oracle,
                 risk,
-                &cfg.plugins.estimators(),
+                &cfg.plugins,
                 settings,
                 observer,
             )?);

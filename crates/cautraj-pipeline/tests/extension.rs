@@ -128,6 +128,7 @@ impl Planner for Straight {
 fn a_custom_risk_regressor_and_planner_plug_into_the_whole_pipeline() {
     let risk = Arc::new(Proximity::default());
     let fits = Arc::new(AtomicUsize::new(0));
+    let prior_fits = Arc::new(AtomicUsize::new(0));
     let straight = Arc::new(Straight::default());
     let dir = tempfile::tempdir().unwrap();
     let cfg = ReproduceConfig {
@@ -145,11 +146,16 @@ fn a_custom_risk_regressor_and_planner_plug_into_the_whole_pipeline() {
                 k: 10,
                 fits: fits.clone(),
             })),
+            prior_model: Some(Arc::new(Knn {
+                k: 5,
+                fits: prior_fits.clone(),
+            })),
             planners: vec![ExtraPlanner {
                 name: "straight".into(),
                 planner: straight.clone(),
             }],
-            estimator: None,
+            cate_estimator: None,
+            ate_estimator: None,
         },
     };
     let rep = run(&cfg, &Silent).unwrap();
@@ -186,6 +192,20 @@ fn a_custom_risk_regressor_and_planner_plug_into_the_whole_pipeline() {
     }
     // two nuisances × (at least) two folds per treatment and analysis
     assert!(fits.load(Ordering::Relaxed) >= 3 * 8 * 2 * 2);
+
+    // the same kind of regressor as the prior's model: three fits (FO, FT, BT), kept in
+    // memory, predicting the validation cases' θ for the gain search
+    assert_eq!(prior_fits.load(Ordering::Relaxed), 3);
+    let custom = rep
+        .prior
+        .custom
+        .as_ref()
+        .expect("the prior's models are ours");
+    assert_eq!((custom.name.as_str(), custom.models.len()), ("knn", 3));
+    assert!(rep.prior.models.is_empty() && rep.prior.to_json().is_err());
+    let theta = rep.prior.predict_table(&rep.table).unwrap();
+    assert_eq!(theta.len(), rep.table.nrows());
+    assert!(theta.iter().flatten().all(|v| v.is_finite()));
 
     // planner: planned on every held-out case, with its own planner-table row beside the
     // built-in ones, which keep their names
@@ -270,7 +290,7 @@ fn a_custom_effect_estimator_serves_every_analysis_and_the_prior() {
         behaviours: vec![DriverBehaviour::LeaderOnly],
         baselines: Vec::new(),
         plugins: Plugins {
-            estimator: Some(Arc::new(Slope)),
+            cate_estimator: Some(Arc::new(Slope)),
             ..Plugins::default()
         },
         ..ReproduceConfig::default()

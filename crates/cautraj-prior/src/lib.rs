@@ -59,6 +59,6 @@ pub use figures::{
     write_boxplots, write_figures, write_overlay, write_pooled_boxplots,
 };
 pub use prior::{
-    PRIOR_MAX_BINS, PRIOR_TREATMENTS, PriorConfig, PriorWeights, RmseRow, RmseTable, SvWeights,
-    features_matrix, prior_model, train_prior, train_test_split,
+    CustomModels, PRIOR_MAX_BINS, PRIOR_TREATMENTS, PriorConfig, PriorWeights, RmseRow, RmseTable,
+    SvWeights, features_matrix, prior_model, train_prior, train_prior_with, train_test_split,
 };

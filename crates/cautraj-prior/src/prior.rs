@@ -3,9 +3,10 @@
 //! longitudinal speeds to the weights of eq. 41.
 
 use std::path::Path;
+use std::sync::Arc;
 
 use cautraj_core::table::TABLE1_COLUMNS;
-use cautraj_core::{FeatureTable, Mat, MatRef};
+use cautraj_core::{DynRegressor, FeatureTable, Mat, MatRef, Predict};
 use cautraj_learn::rng::SplitMix64;
 use cautraj_learn::{AnyModel, ModelConfig, ModelKind, fit_model, kfold_assignment};
 use rayon::prelude::*;
@@ -273,12 +274,48 @@ pub struct PriorWeights {
     pub model: ModelConfig,
     /// Treatments predicted (FO, FT, BT longitudinal speeds).
     pub treatments: Vec<String>,
+    /// The fitted models, one per treatment (empty when `custom` holds them).
     pub models: Vec<AnyModel>,
+    /// The models in place of `models` when the prior was fitted by a regressor of the
+    /// caller's own ([`train_prior_with`]); kept in memory only ([`PriorWeights::save`]
+    /// refuses such a prior).
+    #[serde(skip)]
+    pub custom: Option<CustomModels>,
     /// Gains of eq. 41 (`α_i = α_0 w_i`, `β_i = β_0 w_i`).
     pub alpha0: f64,
     pub beta0: f64,
     /// Result of the gain grid search, when one was run.
     pub tuning: Option<crate::evaluate::GainSearch>,
+}
+
+/// Prior models fitted by a regressor of the caller's own, one per treatment.
+#[derive(Clone)]
+pub struct CustomModels {
+    /// The regressor's name ([`DynRegressor::regressor_name`]).
+    pub name: String,
+    pub models: Vec<Arc<dyn Predict>>,
+}
+
+impl std::fmt::Debug for CustomModels {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CustomModels")
+            .field("name", &self.name)
+            .field("models", &self.models.len())
+            .finish()
+    }
+}
+
+/// Equal when the names agree and every model is the same instance.
+impl PartialEq for CustomModels {
+    fn eq(&self, other: &Self) -> bool {
+        self.name == other.name
+            && self.models.len() == other.models.len()
+            && self
+                .models
+                .iter()
+                .zip(&other.models)
+                .all(|(a, b)| Arc::ptr_eq(a, b))
+    }
 }
 
 /// Default gains before any grid search.
@@ -300,18 +337,37 @@ impl PriorWeights {
     }
 
     fn predict_matrix(&self, x: MatRef<'_>) -> Result<Vec<[f64; 3]>, PriorError> {
-        if self.models.len() != 3 || self.treatments.len() != 3 {
+        let count = self
+            .custom
+            .as_ref()
+            .map_or(self.models.len(), |c| c.models.len());
+        if count != 3 || self.treatments.len() != 3 {
             return Err(PriorError::Config(format!(
-                "a prior needs 3 models (FO, FT, BT), got {}",
-                self.models.len()
+                "a prior needs 3 models (FO, FT, BT), got {count}"
             )));
         }
         let mut cols = Vec::with_capacity(3);
-        for (m, t) in self.models.iter().zip(&self.treatments) {
-            let p = m.try_predict(x).map_err(|source| PriorError::Fit {
-                target: t.clone(),
-                source,
-            })?;
+        for (k, t) in self.treatments.iter().enumerate() {
+            let p = match &self.custom {
+                None => self.models[k]
+                    .try_predict(x)
+                    .map_err(|source| PriorError::Fit {
+                        target: t.clone(),
+                        source,
+                    })?,
+                Some(c) => {
+                    let p = c.models[k].predict(x);
+                    if p.len() != x.nrows() {
+                        return Err(PriorError::Config(format!(
+                            "{} predicted {} rows of theta_{t} for {}",
+                            c.name,
+                            p.len(),
+                            x.nrows()
+                        )));
+                    }
+                    p
+                }
+            };
             if let Some(row) = p.iter().position(|v| !v.is_finite()) {
                 return Err(PriorError::NonFinite {
                     column: format!("predicted theta_{t}"),
@@ -331,6 +387,12 @@ impl PriorWeights {
     }
 
     pub fn to_json(&self) -> Result<String, PriorError> {
+        if let Some(c) = &self.custom {
+            return Err(PriorError::Config(format!(
+                "a prior fitted by a regressor of the caller's own ({}) is kept in memory only and cannot be saved",
+                c.name
+            )));
+        }
         Ok(serde_json::to_string(self)?)
     }
     pub fn from_json(s: &str) -> Result<Self, PriorError> {
@@ -537,6 +599,19 @@ pub fn train_prior(
     cate: &[(String, Vec<f64>)],
     cfg: &PriorConfig,
 ) -> Result<(PriorWeights, RmseTable), PriorError> {
+    train_prior_with(table, cate, cfg, None)
+}
+
+/// [`train_prior`] with the prior's three models fitted by `model`, any regressor, in
+/// place of `cfg.model` (`None`: `cfg.model`). The RMSE table still compares the models
+/// of `cfg.compare`; a prior of a custom regressor lives in memory only
+/// ([`PriorWeights::custom`]).
+pub fn train_prior_with(
+    table: &FeatureTable,
+    cate: &[(String, Vec<f64>)],
+    cfg: &PriorConfig,
+    model: Option<&dyn DynRegressor>,
+) -> Result<(PriorWeights, RmseTable), PriorError> {
     cfg.validate()?;
     let n = table.nrows();
     if n < 4 {
@@ -570,24 +645,50 @@ pub fn train_prior(
             )
         })
         .collect::<Result<Vec<_>, _>>()?;
-    let model = seeded(&cfg.model);
-    let models = PRIOR_TREATMENTS
-        .par_iter()
-        .map(|t| {
-            let y = targets
-                .iter()
-                .find(|(o, _)| o == t)
-                .map(|(_, y)| *y)
-                .unwrap_or(&[]);
-            fit(&model, x.as_ref(), y, t)
-        })
-        .collect::<Result<Vec<_>, _>>()?;
+    let target_of = |t: &str| {
+        targets
+            .iter()
+            .find(|(o, _)| o == t)
+            .map(|(_, y)| *y)
+            .unwrap_or(&[])
+    };
+    let config = seeded(&cfg.model);
+    let (models, custom) = match model {
+        None => (
+            PRIOR_TREATMENTS
+                .par_iter()
+                .map(|t| fit(&config, x.as_ref(), target_of(t), t))
+                .collect::<Result<Vec<_>, _>>()?,
+            None,
+        ),
+        Some(m) => {
+            let fitted = PRIOR_TREATMENTS
+                .par_iter()
+                .map(|t| {
+                    m.fit_boxed(x.as_ref(), target_of(t))
+                        .map(Arc::from)
+                        .map_err(|source| PriorError::Fit {
+                            target: t.to_string(),
+                            source,
+                        })
+                })
+                .collect::<Result<Vec<Arc<dyn Predict>>, _>>()?;
+            (
+                Vec::new(),
+                Some(CustomModels {
+                    name: m.regressor_name(),
+                    models: fitted,
+                }),
+            )
+        }
+    };
     Ok((
         PriorWeights {
             features: cfg.features.clone(),
-            model,
+            model: config,
             treatments: PRIOR_TREATMENTS.iter().map(|s| s.to_string()).collect(),
             models,
+            custom,
             alpha0: DEFAULT_ALPHA0,
             beta0: DEFAULT_BETA0,
             tuning: None,

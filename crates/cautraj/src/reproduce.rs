@@ -364,10 +364,13 @@ pub fn write_outputs(out: &Path, rep: &Reproduction) -> Result<()> {
     if let Some(r) = &rep.responses {
         write_text(out.join("effects/stage2_responses.csv"), &r.to_csv())?;
     }
-    write_text(
-        out.join("prior.json"),
-        &serde_json::to_string_pretty(&rep.prior)?,
-    )?;
+    // a prior of a plugged regressor lives in memory only
+    if rep.prior.custom.is_none() {
+        write_text(
+            out.join("prior.json"),
+            &serde_json::to_string_pretty(&rep.prior)?,
+        )?;
+    }
     let planning = out.join("planning");
     cautraj_prior::write_figures(&planning, &rep.evaluation)?;
     write_text(planning.join("evaluation.json"), &rep.evaluation.to_json()?)?;
