@@ -13,6 +13,7 @@ use std::fs::File;
 use std::io::{BufRead, BufReader, Cursor};
 use std::path::Path;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use polars::prelude::*;
 use rayon::prelude::*;
@@ -125,7 +126,19 @@ pub(crate) fn scan(path: &Path, cols: &[ColSpec]) -> Result<DataFrame, IngestErr
     if df.height() == 0 {
         return Err(IngestError::file(path, "no data rows"));
     }
-    for c in cols {
+    // whether each float column is all finite, in parallel and without an early exit (so
+    // the loop vectorises); only a column that is not is searched for its first bad value
+    let finite: Vec<bool> = cols
+        .par_iter()
+        .map(|c| {
+            c.kind != Kind::Float
+                || df.column(c.name).and_then(|col| col.f64()).is_ok_and(|ca| {
+                    ca.downcast_iter()
+                        .all(|a| a.values().iter().fold(true, |all, v| all & v.is_finite()))
+                })
+        })
+        .collect();
+    for (c, finite) in cols.iter().zip(finite) {
         let column = df
             .column(c.name)
             .map_err(|e| IngestError::file(path, e.to_string()))?;
@@ -138,7 +151,7 @@ pub(crate) fn scan(path: &Path, cols: &[ColSpec]) -> Result<DataFrame, IngestErr
                 .unwrap_or(0);
             return Err(IngestError::cell(path, idx + 1, c.name, "missing value"));
         }
-        if c.kind == Kind::Float {
+        if !finite {
             let ca = column
                 .f64()
                 .map_err(|e| IngestError::file(path, e.to_string()))?;
@@ -179,15 +192,13 @@ fn read_file(
     let map = unsafe { memmap2::Mmap::map(&file) }
         .map_err(|e| IngestError::file(path, format!("cannot map: {e}")))?;
     let bytes: &[u8] = &map;
-    let body_at = bytes
-        .iter()
-        .position(|&b| b == b'\n')
-        .map_or(bytes.len(), |p| p + 1);
+    let body_at = memchr::memchr(b'\n', bytes).map_or(bytes.len(), |p| p + 1);
     let (head, body) = bytes.split_at(body_at);
-    Ok(if head.contains(&b'"') || body.contains(&b'"') {
-        read_csv(bytes, true, Some(b'"'), None, &schema, &projection)
+    let quoted = || read_csv(bytes, true, Some(b'"'), None, &schema, &projection);
+    Ok(if head.contains(&b'"') {
+        quoted()
     } else {
-        read_body_chunks(body, &schema, &projection)
+        read_body_chunks(body, &schema, &projection).unwrap_or_else(quoted)
     })
 }
 
@@ -219,19 +230,43 @@ fn read_csv(
         .finish()
 }
 
-/// Parses a quote-free CSV body (no header), split at line ends into chunks that are parsed
-/// in parallel (handed out from the rayon pool the caller runs on), each by its own reader;
+/// Parses a CSV body (no header), split at line ends into chunks that are parsed in
+/// parallel (handed out from the rayon pool the caller runs on), each by its own reader;
 /// the chunks' frames are stacked in file order (one or more chunks each, see [`Rows`]).
+/// `None` if the body has a `"` anywhere: each chunk looks for one before parsing (in
+/// parallel, rather than a serial pass over the whole file first), and once one has been
+/// seen the chunks not yet parsed are skipped.
 fn read_body_chunks(
     body: &[u8],
     schema: &SchemaRef,
     projection: &Arc<Vec<usize>>,
-) -> PolarsResult<DataFrame> {
+) -> Option<PolarsResult<DataFrame>> {
     let bounds = chunk_bounds(body);
-    let parts: Vec<PolarsResult<DataFrame>> = bounds
+    let quote_seen = AtomicBool::new(false);
+    let parts: Vec<Option<PolarsResult<DataFrame>>> = bounds
         .par_windows(2)
-        .map(|w| read_csv(&body[w[0]..w[1]], false, None, Some(1), schema, projection))
+        .map(|w| {
+            let chunk = &body[w[0]..w[1]];
+            // memchr's vector search: the standard library's scans a word at a time
+            if quote_seen.load(Ordering::Relaxed) || memchr::memchr(b'"', chunk).is_some() {
+                quote_seen.store(true, Ordering::Relaxed);
+                return None;
+            }
+            Some(read_csv(chunk, false, None, Some(1), schema, projection))
+        })
         .collect();
+    if quote_seen.into_inner() {
+        return None;
+    }
+    Some(stack(parts.into_iter().flatten(), schema, projection))
+}
+
+/// The chunks' frames stacked in order (the empty frame of the projection for none).
+fn stack(
+    parts: impl Iterator<Item = PolarsResult<DataFrame>>,
+    schema: &Schema,
+    projection: &[usize],
+) -> PolarsResult<DataFrame> {
     let mut out: Option<DataFrame> = None;
     for part in parts {
         let df = part?;
@@ -263,7 +298,7 @@ fn chunk_bounds(body: &[u8]) -> Vec<usize> {
     let mut bounds = vec![0];
     let mut pos = 0;
     while body.len() - pos > target {
-        match body[pos + target..].iter().position(|&b| b == b'\n') {
+        match memchr::memchr(b'\n', &body[pos + target..]) {
             Some(k) if pos + target + k + 1 < body.len() => {
                 pos += target + k + 1;
                 bounds.push(pos);
@@ -408,16 +443,21 @@ impl Rows {
         }
         Self { starts }
     }
-    /// (chunk, index within the chunk) of row `r`.
+    /// (chunk, index within the chunk) of row `r`, which lies in chunk `k` or a later
+    /// one: rows visited in ascending order mostly stay in their chunk or step to the
+    /// next, which costs no search.
     #[inline]
-    pub(crate) fn locate(&self, r: usize) -> (usize, usize) {
-        let k = self.starts.partition_point(|&s| s <= r).saturating_sub(1);
+    pub(crate) fn locate_from(&self, k: usize, r: usize) -> (usize, usize) {
+        let k = match self.starts.get(k + 1) {
+            Some(&next) if next <= r => k + self.starts[k + 1..].partition_point(|&s| s <= r),
+            _ => k,
+        };
         (k, r - self.starts[k])
     }
 }
 
 /// A scanned column read in place, one slice per chunk (see [`Rows`]).
-pub(crate) struct Parts<'a, T>(Vec<&'a [T]>);
+pub(crate) struct Parts<'a, T>(pub(crate) Vec<&'a [T]>);
 
 impl<T: Copy> Parts<'_, T> {
     #[inline]

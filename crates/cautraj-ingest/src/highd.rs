@@ -10,7 +10,9 @@ use cautraj_core::{
 };
 use rayon::prelude::*;
 
-use crate::csvscan::{Rows, f64_parts, f64s, float, i64_parts, i64s, int, scan, string, strs};
+use crate::csvscan::{
+    Parts, Rows, f64_parts, f64s, float, i64_parts, i64s, int, scan, string, strs,
+};
 use crate::error::IngestError;
 
 /// The three files of one highD recording.
@@ -380,8 +382,6 @@ const TRACK_COLUMNS: [&str; 19] = [
 
 /// Reads one recording's three files into a [`Recording`] at 5 Hz.
 pub fn read_recording(files: &HighdFiles) -> Result<Recording, IngestError> {
-    let meta = read_recording_meta(&files.recording_meta)?;
-    let tmeta = read_tracks_meta(&files.tracks_meta)?;
     let path = files.tracks.as_path();
     let specs: Vec<_> = TRACK_COLUMNS
         .iter()
@@ -391,134 +391,87 @@ pub fn read_recording(files: &HighdFiles) -> Result<Recording, IngestError> {
             _ => int(c),
         })
         .collect();
-    let mut df = scan(path, &specs)?;
+    // the two small files are read while the tracks are parsed (otherwise one core idles
+    // through them); their errors still come first, as when they were read first
+    let ((meta, tmeta), df) = rayon::join(
+        || {
+            (
+                read_recording_meta(&files.recording_meta),
+                read_tracks_meta(&files.tracks_meta),
+            )
+        },
+        || scan(path, &specs),
+    );
+    let (meta, tmeta, mut df) = (meta?, tmeta?, df?);
     let n = df.height();
     let rows = Rows::of(&mut df);
-    let frame = i64_parts(&df, "frame");
-    let x = f64_parts(&df, "x");
-    let y = f64_parts(&df, "y");
-    let w = f64_parts(&df, "width");
-    let h = f64_parts(&df, "height");
-    let vx = f64_parts(&df, "xVelocity");
-    let vy = f64_parts(&df, "yVelocity");
-    let ax = f64_parts(&df, "xAcceleration");
-    let ay = f64_parts(&df, "yAcceleration");
-    let lane = i64_parts(&df, "laneId");
-    let nb: Vec<_> = TRACK_COLUMNS[10..18]
-        .iter()
-        .map(|c| i64_parts(&df, c))
-        .collect();
+    let cols = TrackColumns {
+        path,
+        rows: &rows,
+        frame: i64_parts(&df, "frame"),
+        x: f64_parts(&df, "x"),
+        y: f64_parts(&df, "y"),
+        w: f64_parts(&df, "width"),
+        h: f64_parts(&df, "height"),
+        vx: f64_parts(&df, "xVelocity"),
+        vy: f64_parts(&df, "yVelocity"),
+        ax: f64_parts(&df, "xAcceleration"),
+        ay: f64_parts(&df, "yAcceleration"),
+        lane: i64_parts(&df, "laneId"),
+        nb: TRACK_COLUMNS[10..18]
+            .iter()
+            .map(|c| i64_parts(&df, c))
+            .collect(),
+        frame_rate: meta.frame_rate,
+        step: (meta.frame_rate / SAMPLE_RATE_HZ).round() as i64,
+    };
     // ids are read once per row by the grouping below, so they get one contiguous copy
     let id = i64s(&df, "id");
 
     let meta_index: HashMap<u32, usize> =
         tmeta.iter().enumerate().map(|(k, m)| (m.id, k)).collect();
-    let as_id = |v: i64, row: usize, column: &str| -> Result<u32, IngestError> {
-        u32::try_from(v)
-            .map_err(|_| IngestError::cell(path, row, column, format!("`{v}` is not a valid id")))
-    };
 
-    // group rows by id, keeping file order within an id (stable sort of row indices)
+    // group rows by id, keeping file order within an id (stable sort of row indices), so
+    // a track's rows are ascending in the file
     let mut order: Vec<u32> = (0..n as u32).collect();
     let sorted = id.windows(2).all(|p| p[0] <= p[1]);
     if !sorted {
         order.sort_by_key(|&r| id[r as usize]);
     }
-    let step = (meta.frame_rate / SAMPLE_RATE_HZ).round() as i64;
-    let mut tracks: Vec<Track> = Vec::new();
+    let mut spans = Vec::new();
     let mut start = 0;
     while start < n {
-        let first = order[start] as usize;
-        let vid = id[first];
-        let mut end = start;
+        let vid = id[order[start] as usize];
+        let mut end = start + 1;
         while end < n && id[order[end] as usize] == vid {
             end += 1;
         }
-        let vid = as_id(vid, first + 1, "id")?;
-        let Some(&mk) = meta_index.get(&vid) else {
-            return Err(IngestError::cell(
-                path,
-                first + 1,
-                "id",
-                format!(
-                    "track id {vid} is not listed in {}",
-                    files.tracks_meta.display()
-                ),
-            ));
-        };
-        let m = &tmeta[mk];
-        let mut states = Vec::with_capacity((end - start) / step as usize + 1);
-        let mut neighbours = Vec::with_capacity(states.capacity());
-        let mut prev_frame = i64::MIN;
-        for &r in &order[start..end] {
-            let r = r as usize;
-            let row = r + 1;
-            let at = rows.locate(r);
-            let f = frame.at(at);
-            if f == prev_frame {
-                return Err(IngestError::cell(
-                    path,
-                    row,
-                    "frame",
-                    format!("duplicate (id {vid}, frame {f})"),
-                ));
-            }
-            if f < prev_frame {
-                return Err(IngestError::cell(
-                    path,
-                    row,
-                    "frame",
-                    format!("frames of id {vid} not increasing ({prev_frame} then {f})"),
-                ));
-            }
-            prev_frame = f;
-            if w.at(at) <= 0.0 {
-                return Err(IngestError::cell(path, row, "width", "zero-size vehicle"));
-            }
-            if h.at(at) <= 0.0 {
-                return Err(IngestError::cell(path, row, "height", "zero-size vehicle"));
-            }
-            if f.rem_euclid(step) != 0 {
-                continue;
-            }
-            let lane_id = i32::try_from(lane.at(at))
-                .map_err(|_| IngestError::cell(path, row, "laneId", "lane id out of range"))?;
-            states.push(to_road_frame(
-                m.direction,
-                f as f64 / meta.frame_rate,
-                x.at(at),
-                y.at(at),
-                w.at(at),
-                h.at(at),
-                vx.at(at),
-                vy.at(at),
-                ax.at(at),
-                ay.at(at),
-                lane_id,
-            ));
-            let g = |k: usize| as_id(nb[k].at(at), row, TRACK_COLUMNS[10 + k]);
-            neighbours.push(Neighbours {
-                preceding: g(0)?,
-                following: g(1)?,
-                left_preceding: g(2)?,
-                left_alongside: g(3)?,
-                left_following: g(4)?,
-                right_preceding: g(5)?,
-                right_alongside: g(6)?,
-                right_following: g(7)?,
-            });
-        }
-        tracks.push(Track {
-            id: vid,
-            class: m.class,
-            direction: m.direction,
-            length: m.length,
-            width: m.width,
-            states,
-            neighbours: Some(neighbours),
-        });
+        spans.push(start..end);
         start = end;
     }
+    // tracks are independent, so they are built in parallel; the first error in track
+    // order is the one the serial loop over the tracks would have met first
+    let built: Vec<Result<Track, IngestError>> = spans
+        .into_par_iter()
+        .map(|span| {
+            let rows = &order[span];
+            let first = rows[0] as usize;
+            let vid = as_id(path, id[first], first + 1, "id")?;
+            let Some(&mk) = meta_index.get(&vid) else {
+                return Err(IngestError::cell(
+                    path,
+                    first + 1,
+                    "id",
+                    format!(
+                        "track id {vid} is not listed in {}",
+                        files.tracks_meta.display()
+                    ),
+                ));
+            };
+            cols.track(vid, &tmeta[mk], rows)
+        })
+        .collect();
+    let tracks = built.into_iter().collect::<Result<Vec<_>, _>>()?;
     Ok(Recording {
         id: meta.id,
         source: "highd".into(),
@@ -529,6 +482,137 @@ pub fn read_recording(files: &HighdFiles) -> Result<Recording, IngestError> {
         rows_read: n,
         label: format!("{:02}", files.id),
     })
+}
+
+fn as_id(path: &Path, v: i64, row: usize, column: &str) -> Result<u32, IngestError> {
+    u32::try_from(v)
+        .map_err(|_| IngestError::cell(path, row, column, format!("`{v}` is not a valid id")))
+}
+
+/// The scanned columns of a tracks file, read in place.
+struct TrackColumns<'a> {
+    path: &'a Path,
+    rows: &'a Rows,
+    frame: Parts<'a, i64>,
+    x: Parts<'a, f64>,
+    y: Parts<'a, f64>,
+    w: Parts<'a, f64>,
+    h: Parts<'a, f64>,
+    vx: Parts<'a, f64>,
+    vy: Parts<'a, f64>,
+    ax: Parts<'a, f64>,
+    ay: Parts<'a, f64>,
+    lane: Parts<'a, i64>,
+    nb: Vec<Parts<'a, i64>>,
+    frame_rate: f64,
+    step: i64,
+}
+
+impl TrackColumns<'_> {
+    /// The track of vehicle `vid` from its rows (ascending row indices): every row checked,
+    /// the 5 Hz ones in the road frame.
+    fn track(&self, vid: u32, m: &TrackMeta, rows: &[u32]) -> Result<Track, IngestError> {
+        let path = self.path;
+        let step = self.step;
+        let mut states = Vec::with_capacity(rows.len() / step as usize + 1);
+        let mut neighbours = Vec::with_capacity(states.capacity());
+        let mut prev_frame = i64::MIN;
+        let mut next_kept: Option<i64> = None;
+        let mut k = 0;
+        let mut i = 0;
+        while i < rows.len() {
+            // a run of consecutive rows within one chunk (a whole track of a file sorted by
+            // id, bar the chunk boundaries), whose checked columns are read as slices
+            let r0 = rows[i] as usize;
+            let (kk, j0) = self.rows.locate_from(k, r0);
+            k = kk;
+            let frames = &self.frame.0[k][j0..];
+            let len = rows[i..]
+                .iter()
+                .zip(r0..)
+                .take(frames.len())
+                .take_while(|&(&r, want)| r as usize == want)
+                .count();
+            let frames = &frames[..len];
+            let ws = &self.w.0[k][j0..j0 + len];
+            let hs = &self.h.0[k][j0..j0 + len];
+            for (q, ((&f, &w), &h)) in frames.iter().zip(ws).zip(hs).enumerate() {
+                let row = r0 + q + 1;
+                if f == prev_frame {
+                    return Err(IngestError::cell(
+                        path,
+                        row,
+                        "frame",
+                        format!("duplicate (id {vid}, frame {f})"),
+                    ));
+                }
+                if f < prev_frame {
+                    return Err(IngestError::cell(
+                        path,
+                        row,
+                        "frame",
+                        format!("frames of id {vid} not increasing ({prev_frame} then {f})"),
+                    ));
+                }
+                prev_frame = f;
+                if w <= 0.0 {
+                    return Err(IngestError::cell(path, row, "width", "zero-size vehicle"));
+                }
+                if h <= 0.0 {
+                    return Err(IngestError::cell(path, row, "height", "zero-size vehicle"));
+                }
+                // kept: the frames that are multiples of `step`; `next_kept`, the first
+                // multiple after the last frame divided (frames only grow), spares the
+                // rows in between the 64-bit division, which cost more than all the checks
+                let rem = match next_kept {
+                    Some(n) if f < n => continue,
+                    Some(n) if f == n => 0,
+                    _ => f.rem_euclid(step),
+                };
+                next_kept = f.checked_sub(rem).and_then(|m| m.checked_add(step));
+                if rem != 0 {
+                    continue;
+                }
+                let at = (k, j0 + q);
+                let lane_id = i32::try_from(self.lane.at(at))
+                    .map_err(|_| IngestError::cell(path, row, "laneId", "lane id out of range"))?;
+                states.push(to_road_frame(
+                    m.direction,
+                    f as f64 / self.frame_rate,
+                    self.x.at(at),
+                    self.y.at(at),
+                    w,
+                    h,
+                    self.vx.at(at),
+                    self.vy.at(at),
+                    self.ax.at(at),
+                    self.ay.at(at),
+                    lane_id,
+                ));
+                let g = |c: usize| as_id(path, self.nb[c].at(at), row, TRACK_COLUMNS[10 + c]);
+                neighbours.push(Neighbours {
+                    preceding: g(0)?,
+                    following: g(1)?,
+                    left_preceding: g(2)?,
+                    left_alongside: g(3)?,
+                    left_following: g(4)?,
+                    right_preceding: g(5)?,
+                    right_alongside: g(6)?,
+                    right_following: g(7)?,
+                });
+            }
+            i += len;
+        }
+        Ok(Track {
+            id: vid,
+            class: m.class,
+            direction: m.direction,
+            length: m.length,
+            width: m.width,
+            states,
+            neighbours: Some(neighbours),
+        })
+    }
 }
 
 #[cfg(test)]

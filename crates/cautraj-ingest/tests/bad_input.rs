@@ -179,6 +179,33 @@ fn zero_size_vehicles() {
     );
 }
 
+/// Tracks are built in parallel and the meta files read while the tracks are parsed, yet
+/// the error is the first one a reading in order meets: of two bad tracks the earlier one
+/// (row 100, id 1, before row 5828, id 20), and a bad tracks meta file before either.
+#[test]
+fn the_first_defect_is_reported() {
+    let spoil = |l: &mut Vec<String>| {
+        set_field(&mut l[5828], 4, "0");
+        set_field(&mut l[100], 5, "0");
+    };
+    let (_d, f) = with_edit("01_tracks.csv", spoil);
+    let (file, row, col, _) = cell(read_recording(&f).unwrap_err());
+    assert_eq!(
+        (file.as_str(), row, col.as_str()),
+        ("01_tracks.csv", 100, "height")
+    );
+    let (_d, f) = with_edit("01_tracksMeta.csv", |l| set_field(&mut l[3], 1, "0.00"));
+    let text = std::fs::read_to_string(&f.tracks).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    spoil(&mut lines);
+    std::fs::write(&f.tracks, lines.join("\n") + "\n").unwrap();
+    let (file, row, col, _) = cell(read_recording(&f).unwrap_err());
+    assert_eq!(
+        (file.as_str(), row, col.as_str()),
+        ("01_tracksMeta.csv", 3, "width")
+    );
+}
+
 #[test]
 fn track_ids_must_be_in_tracks_meta() {
     // drop id 2 from tracksMeta (its data row is line 3)
