@@ -11,8 +11,9 @@ loop over rows or vehicles.
 
 DIR holds `01_recordingMeta.csv`, `01_tracksMeta.csv`, `01_tracks.csv`, e.g. the files
 `cargo bench -p cautraj-ingest --bench bench_recording -- DIR` writes (the
-recording the criterion bench reads). Prints the median time and rows per second of REPS
-(default 10) end-to-end runs.
+recording the criterion bench reads; `-- DIR N` writes recordings 1 to N, all of which are
+read per run). Prints the median time and rows per second of REPS (default 10) end-to-end
+runs.
 """
 
 import glob
