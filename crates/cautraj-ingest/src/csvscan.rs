@@ -114,10 +114,17 @@ pub(crate) fn scan(path: &Path, cols: &[ColSpec]) -> Result<DataFrame, IngestErr
         .filter_map(|c| header.iter().position(|h| h == c.name))
         .collect();
     projection.sort_unstable();
-    let parsed = read_file(path, Arc::new(schema), Arc::new(projection))?
-        .and_then(|df| df.select(cols.iter().map(|c| c.name)));
-    let df = match parsed {
-        Ok(df) => df,
+    let parsed =
+        read_file(path, Arc::new(schema), Arc::new(projection))?.and_then(|(df, finite)| {
+            let finite: Vec<(PlSmallStr, bool)> = df
+                .get_column_names_owned()
+                .into_iter()
+                .zip(finite)
+                .collect();
+            Ok((df.select(cols.iter().map(|c| c.name))?, finite))
+        });
+    let (df, finite) = match parsed {
+        Ok(read) => read,
         Err(e) => {
             return Err(diagnose(path, &header, cols)
                 .unwrap_or_else(|| IngestError::file(path, format!("cannot parse: {e}"))));
@@ -126,19 +133,12 @@ pub(crate) fn scan(path: &Path, cols: &[ColSpec]) -> Result<DataFrame, IngestErr
     if df.height() == 0 {
         return Err(IngestError::file(path, "no data rows"));
     }
-    // whether each float column is all finite, in parallel and without an early exit (so
-    // the loop vectorises); only a column that is not is searched for its first bad value
-    let finite: Vec<bool> = cols
-        .par_iter()
-        .map(|c| {
-            c.kind != Kind::Float
-                || df.column(c.name).and_then(|col| col.f64()).is_ok_and(|ca| {
-                    ca.downcast_iter()
-                        .all(|a| a.values().iter().fold(true, |all, v| all & v.is_finite()))
-                })
-        })
-        .collect();
-    for (c, finite) in cols.iter().zip(finite) {
+    for c in cols {
+        // only a column in which the reading saw a non-finite value is searched for it
+        let finite = finite
+            .iter()
+            .find(|(name, _)| name == c.name)
+            .is_some_and(|&(_, ok)| ok);
         let column = df
             .column(c.name)
             .map_err(|e| IngestError::file(path, e.to_string()))?;
@@ -168,9 +168,13 @@ pub(crate) fn scan(path: &Path, cols: &[ColSpec]) -> Result<DataFrame, IngestErr
     Ok(df)
 }
 
+/// A frame as read, and whether each of its columns holds only finite values.
+type Parsed = (DataFrame, Vec<bool>);
+
 /// Reads the CSV file at `path` (a header line, then the body) with `schema`, keeping the
-/// columns of `projection` (sorted indices into `schema`). The outer error is an I/O
-/// failure; the inner one polars' verdict on the text.
+/// columns of `projection` (sorted indices into `schema`), and whether each column read
+/// holds only finite values (see [`finite_columns`]). The outer error is an I/O failure;
+/// the inner one polars' verdict on the text.
 ///
 /// The file is memory-mapped (no copy, no fresh pages). Without any `"` in it, a chunk
 /// boundary is simply the next `\n`, so the body is split into chunks handed out from the
@@ -182,7 +186,7 @@ fn read_file(
     path: &Path,
     schema: SchemaRef,
     projection: Arc<Vec<usize>>,
-) -> Result<PolarsResult<DataFrame>, IngestError> {
+) -> Result<PolarsResult<Parsed>, IngestError> {
     let file = File::open(path).map_err(|source| IngestError::Io {
         file: path.to_path_buf(),
         source,
@@ -194,7 +198,12 @@ fn read_file(
     let bytes: &[u8] = &map;
     let body_at = memchr::memchr(b'\n', bytes).map_or(bytes.len(), |p| p + 1);
     let (head, body) = bytes.split_at(body_at);
-    let quoted = || read_csv(bytes, true, Some(b'"'), None, &schema, &projection);
+    let quoted = || {
+        read_csv(bytes, true, Some(b'"'), None, &schema, &projection).map(|df| {
+            let finite = finite_columns(&df);
+            (df, finite)
+        })
+    };
     Ok(if head.contains(&b'"') {
         quoted()
     } else {
@@ -233,6 +242,8 @@ fn read_csv(
 /// Parses a CSV body (no header), split at line ends into chunks that are parsed in
 /// parallel (handed out from the rayon pool the caller runs on), each by its own reader;
 /// the chunks' frames are stacked in file order (one or more chunks each, see [`Rows`]).
+/// Each chunk's columns are checked for finite values right after parsing, while they are
+/// still in cache (a pass over the whole frame afterwards reads them back from memory).
 /// `None` if the body has a `"` anywhere: each chunk looks for one before parsing (in
 /// parallel, rather than a serial pass over the whole file first), and once one has been
 /// seen the chunks not yet parsed are skipped.
@@ -240,10 +251,10 @@ fn read_body_chunks(
     body: &[u8],
     schema: &SchemaRef,
     projection: &Arc<Vec<usize>>,
-) -> Option<PolarsResult<DataFrame>> {
+) -> Option<PolarsResult<Parsed>> {
     let bounds = chunk_bounds(body);
     let quote_seen = AtomicBool::new(false);
-    let parts: Vec<Option<PolarsResult<DataFrame>>> = bounds
+    let parts: Vec<Option<PolarsResult<Parsed>>> = bounds
         .par_windows(2)
         .map(|w| {
             let chunk = &body[w[0]..w[1]];
@@ -252,7 +263,12 @@ fn read_body_chunks(
                 quote_seen.store(true, Ordering::Relaxed);
                 return None;
             }
-            Some(read_csv(chunk, false, None, Some(1), schema, projection))
+            Some(
+                read_csv(chunk, false, None, Some(1), schema, projection).map(|df| {
+                    let finite = finite_columns(&df);
+                    (df, finite)
+                }),
+            )
         })
         .collect();
     if quote_seen.into_inner() {
@@ -261,26 +277,44 @@ fn read_body_chunks(
     Some(stack(parts.into_iter().flatten(), schema, projection))
 }
 
-/// The chunks' frames stacked in order (the empty frame of the projection for none).
+/// The chunks' frames stacked in order (the empty frame of the projection for none), and
+/// whether each column is finite in all of them.
 fn stack(
-    parts: impl Iterator<Item = PolarsResult<DataFrame>>,
+    parts: impl Iterator<Item = PolarsResult<Parsed>>,
     schema: &Schema,
     projection: &[usize],
-) -> PolarsResult<DataFrame> {
-    let mut out: Option<DataFrame> = None;
+) -> PolarsResult<Parsed> {
+    let mut out: Option<Parsed> = None;
     for part in parts {
-        let df = part?;
+        let (df, finite) = part?;
         match &mut out {
-            None => out = Some(df),
-            Some(acc) => {
+            None => out = Some((df, finite)),
+            Some((acc, all)) => {
                 acc.vstack_mut_owned(df)?;
+                all.iter_mut().zip(finite).for_each(|(a, f)| *a &= f);
             }
         }
     }
-    Ok(match out {
-        Some(df) => df,
-        None => DataFrame::empty_with_schema(&projected_schema(schema, projection)),
-    })
+    Ok(out.unwrap_or_else(|| {
+        let df = DataFrame::empty_with_schema(&projected_schema(schema, projection));
+        let finite = vec![true; df.width()];
+        (df, finite)
+    }))
+}
+
+/// Whether each column of `df` holds only finite values (true for a column that is not
+/// floating-point). Without an early exit, so that the loop vectorises; the values under
+/// nulls count too, which can only make the caller look for a bad value it will not find.
+fn finite_columns(df: &DataFrame) -> Vec<bool> {
+    df.columns()
+        .iter()
+        .map(|c| {
+            c.f64().map_or(true, |ca| {
+                ca.downcast_iter()
+                    .all(|a| a.values().iter().fold(true, |all, v| all & v.is_finite()))
+            })
+        })
+        .collect()
 }
 
 fn projected_schema(schema: &Schema, projection: &[usize]) -> Schema {
@@ -778,7 +812,7 @@ mod tests {
         )
         .unwrap()
         .ok()
-        .map(|df| cells(&df));
+        .map(|(df, _)| cells(&df));
         (got, reference(text.as_bytes(), &schema, projection))
     }
 
