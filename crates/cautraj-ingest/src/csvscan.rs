@@ -493,10 +493,11 @@ impl Rows {
 /// A scanned column read in place, one slice per chunk (see [`Rows`]).
 pub(crate) struct Parts<'a, T>(pub(crate) Vec<&'a [T]>);
 
-impl<T: Copy> Parts<'_, T> {
+impl<'a, T> Parts<'a, T> {
+    /// Rows `from..from + len` of chunk `k`.
     #[inline]
-    pub(crate) fn at(&self, (k, i): (usize, usize)) -> T {
-        self.0[k][i]
+    pub(crate) fn run(&self, k: usize, from: usize, len: usize) -> &'a [T] {
+        &self.0[k][from..from + len]
     }
 }
 

@@ -508,7 +508,7 @@ struct TrackColumns<'a> {
     step: i64,
 }
 
-impl TrackColumns<'_> {
+impl<'a> TrackColumns<'a> {
     /// The track of vehicle `vid` from its rows (ascending row indices): every row checked,
     /// the 5 Hz ones in the road frame.
     fn track(&self, vid: u32, m: &TrackMeta, rows: &[u32]) -> Result<Track, IngestError> {
@@ -534,8 +534,20 @@ impl TrackColumns<'_> {
                 .take_while(|&(&r, want)| r as usize == want)
                 .count();
             let frames = &frames[..len];
-            let ws = &self.w.0[k][j0..j0 + len];
-            let hs = &self.h.0[k][j0..j0 + len];
+            let run = |c: &Parts<'a, f64>| c.run(k, j0, len);
+            let (ws, hs) = (run(&self.w), run(&self.h));
+            // the other columns' slices of the run too, so that a kept row's values are
+            // one load each, not three dependent ones through the chunk lists
+            let (x, y, vx, vy, ax, ay) = (
+                run(&self.x),
+                run(&self.y),
+                run(&self.vx),
+                run(&self.vy),
+                run(&self.ax),
+                run(&self.ay),
+            );
+            let lane = self.lane.run(k, j0, len);
+            let nb: [&[i64]; 8] = std::array::from_fn(|c| self.nb[c].run(k, j0, len));
             for (q, ((&f, &w), &h)) in frames.iter().zip(ws).zip(hs).enumerate() {
                 let row = r0 + q + 1;
                 if f == prev_frame {
@@ -573,23 +585,22 @@ impl TrackColumns<'_> {
                 if rem != 0 {
                     continue;
                 }
-                let at = (k, j0 + q);
-                let lane_id = i32::try_from(self.lane.at(at))
+                let lane_id = i32::try_from(lane[q])
                     .map_err(|_| IngestError::cell(path, row, "laneId", "lane id out of range"))?;
                 states.push(to_road_frame(
                     m.direction,
                     f as f64 / self.frame_rate,
-                    self.x.at(at),
-                    self.y.at(at),
+                    x[q],
+                    y[q],
                     w,
                     h,
-                    self.vx.at(at),
-                    self.vy.at(at),
-                    self.ax.at(at),
-                    self.ay.at(at),
+                    vx[q],
+                    vy[q],
+                    ax[q],
+                    ay[q],
                     lane_id,
                 ));
-                let g = |c: usize| as_id(path, self.nb[c].at(at), row, TRACK_COLUMNS[10 + c]);
+                let g = |c: usize| as_id(path, nb[c][q], row, TRACK_COLUMNS[10 + c]);
                 neighbours.push(Neighbours {
                     preceding: g(0)?,
                     following: g(1)?,
