@@ -575,7 +575,7 @@ impl<'a> TrackColumns<'a> {
                 }
                 // kept: the frames that are multiples of `step`; `next_kept`, the first
                 // multiple after the last frame divided (frames only grow), spares the
-                // rows in between the 64-bit division, which cost more than all the checks
+                // rows in between a 64-bit division each
                 let rem = match next_kept {
                     Some(n) if f < n => continue,
                     Some(n) if f == n => 0,
