@@ -13,6 +13,7 @@ use std::fs::File;
 use std::io::{BufRead, BufReader, Cursor};
 use std::path::Path;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use polars::prelude::*;
 use rayon::prelude::*;
@@ -113,10 +114,17 @@ pub(crate) fn scan(path: &Path, cols: &[ColSpec]) -> Result<DataFrame, IngestErr
         .filter_map(|c| header.iter().position(|h| h == c.name))
         .collect();
     projection.sort_unstable();
-    let parsed = read_file(path, Arc::new(schema), Arc::new(projection))?
-        .and_then(|df| df.select(cols.iter().map(|c| c.name)));
-    let df = match parsed {
-        Ok(df) => df,
+    let parsed =
+        read_file(path, Arc::new(schema), Arc::new(projection))?.and_then(|(df, finite)| {
+            let finite: Vec<(PlSmallStr, bool)> = df
+                .get_column_names_owned()
+                .into_iter()
+                .zip(finite)
+                .collect();
+            Ok((df.select(cols.iter().map(|c| c.name))?, finite))
+        });
+    let (df, finite) = match parsed {
+        Ok(read) => read,
         Err(e) => {
             return Err(diagnose(path, &header, cols)
                 .unwrap_or_else(|| IngestError::file(path, format!("cannot parse: {e}"))));
@@ -126,6 +134,11 @@ pub(crate) fn scan(path: &Path, cols: &[ColSpec]) -> Result<DataFrame, IngestErr
         return Err(IngestError::file(path, "no data rows"));
     }
     for c in cols {
+        // only a column in which the reading saw a non-finite value is searched for it
+        let finite = finite
+            .iter()
+            .find(|(name, _)| name == c.name)
+            .is_some_and(|&(_, ok)| ok);
         let column = df
             .column(c.name)
             .map_err(|e| IngestError::file(path, e.to_string()))?;
@@ -138,7 +151,7 @@ pub(crate) fn scan(path: &Path, cols: &[ColSpec]) -> Result<DataFrame, IngestErr
                 .unwrap_or(0);
             return Err(IngestError::cell(path, idx + 1, c.name, "missing value"));
         }
-        if c.kind == Kind::Float {
+        if !finite {
             let ca = column
                 .f64()
                 .map_err(|e| IngestError::file(path, e.to_string()))?;
@@ -155,9 +168,13 @@ pub(crate) fn scan(path: &Path, cols: &[ColSpec]) -> Result<DataFrame, IngestErr
     Ok(df)
 }
 
+/// A frame as read, and whether each of its columns holds only finite values.
+type Parsed = (DataFrame, Vec<bool>);
+
 /// Reads the CSV file at `path` (a header line, then the body) with `schema`, keeping the
-/// columns of `projection` (sorted indices into `schema`). The outer error is an I/O
-/// failure; the inner one polars' verdict on the text.
+/// columns of `projection` (sorted indices into `schema`), and whether each column read
+/// holds only finite values (see [`finite_columns`]). The outer error is an I/O failure;
+/// the inner one polars' verdict on the text.
 ///
 /// The file is memory-mapped (no copy, no fresh pages). Without any `"` in it, a chunk
 /// boundary is simply the next `\n`, so the body is split into chunks handed out from the
@@ -169,7 +186,7 @@ fn read_file(
     path: &Path,
     schema: SchemaRef,
     projection: Arc<Vec<usize>>,
-) -> Result<PolarsResult<DataFrame>, IngestError> {
+) -> Result<PolarsResult<Parsed>, IngestError> {
     let file = File::open(path).map_err(|source| IngestError::Io {
         file: path.to_path_buf(),
         source,
@@ -179,15 +196,18 @@ fn read_file(
     let map = unsafe { memmap2::Mmap::map(&file) }
         .map_err(|e| IngestError::file(path, format!("cannot map: {e}")))?;
     let bytes: &[u8] = &map;
-    let body_at = bytes
-        .iter()
-        .position(|&b| b == b'\n')
-        .map_or(bytes.len(), |p| p + 1);
+    let body_at = memchr::memchr(b'\n', bytes).map_or(bytes.len(), |p| p + 1);
     let (head, body) = bytes.split_at(body_at);
-    Ok(if head.contains(&b'"') || body.contains(&b'"') {
-        read_csv(bytes, true, Some(b'"'), None, &schema, &projection)
+    let quoted = || {
+        read_csv(bytes, true, Some(b'"'), None, &schema, &projection).map(|df| {
+            let finite = finite_columns(&df);
+            (df, finite)
+        })
+    };
+    Ok(if head.contains(&b'"') {
+        quoted()
     } else {
-        read_body_chunks(body, &schema, &projection)
+        read_body_chunks(body, &schema, &projection).unwrap_or_else(quoted)
     })
 }
 
@@ -219,33 +239,82 @@ fn read_csv(
         .finish()
 }
 
-/// Parses a quote-free CSV body (no header), split at line ends into chunks that are parsed
-/// in parallel (handed out from the rayon pool the caller runs on), each by its own reader;
+/// Parses a CSV body (no header), split at line ends into chunks that are parsed in
+/// parallel (handed out from the rayon pool the caller runs on), each by its own reader;
 /// the chunks' frames are stacked in file order (one or more chunks each, see [`Rows`]).
+/// Each chunk's columns are checked for finite values right after parsing, while they are
+/// still in cache (a pass over the whole frame afterwards reads them back from memory).
+/// `None` if the body has a `"` anywhere: each chunk looks for one before parsing (in
+/// parallel, rather than a serial pass over the whole file first), and once one has been
+/// seen the chunks not yet parsed are skipped.
 fn read_body_chunks(
     body: &[u8],
     schema: &SchemaRef,
     projection: &Arc<Vec<usize>>,
-) -> PolarsResult<DataFrame> {
+) -> Option<PolarsResult<Parsed>> {
     let bounds = chunk_bounds(body);
-    let parts: Vec<PolarsResult<DataFrame>> = bounds
+    let quote_seen = AtomicBool::new(false);
+    let parts: Vec<Option<PolarsResult<Parsed>>> = bounds
         .par_windows(2)
-        .map(|w| read_csv(&body[w[0]..w[1]], false, None, Some(1), schema, projection))
+        .map(|w| {
+            let chunk = &body[w[0]..w[1]];
+            // memchr's vector search: the standard library's scans a word at a time
+            if quote_seen.load(Ordering::Relaxed) || memchr::memchr(b'"', chunk).is_some() {
+                quote_seen.store(true, Ordering::Relaxed);
+                return None;
+            }
+            Some(
+                read_csv(chunk, false, None, Some(1), schema, projection).map(|df| {
+                    let finite = finite_columns(&df);
+                    (df, finite)
+                }),
+            )
+        })
         .collect();
-    let mut out: Option<DataFrame> = None;
+    if quote_seen.into_inner() {
+        return None;
+    }
+    Some(stack(parts.into_iter().flatten(), schema, projection))
+}
+
+/// The chunks' frames stacked in order (the empty frame of the projection for none), and
+/// whether each column is finite in all of them.
+fn stack(
+    parts: impl Iterator<Item = PolarsResult<Parsed>>,
+    schema: &Schema,
+    projection: &[usize],
+) -> PolarsResult<Parsed> {
+    let mut out: Option<Parsed> = None;
     for part in parts {
-        let df = part?;
+        let (df, finite) = part?;
         match &mut out {
-            None => out = Some(df),
-            Some(acc) => {
+            None => out = Some((df, finite)),
+            Some((acc, all)) => {
                 acc.vstack_mut_owned(df)?;
+                all.iter_mut().zip(finite).for_each(|(a, f)| *a &= f);
             }
         }
     }
-    Ok(match out {
-        Some(df) => df,
-        None => DataFrame::empty_with_schema(&projected_schema(schema, projection)),
-    })
+    Ok(out.unwrap_or_else(|| {
+        let df = DataFrame::empty_with_schema(&projected_schema(schema, projection));
+        let finite = vec![true; df.width()];
+        (df, finite)
+    }))
+}
+
+/// Whether each column of `df` holds only finite values (true for a column that is not
+/// floating-point). Without an early exit, so that the loop vectorises; the values under
+/// nulls count too, which can only make the caller look for a bad value it will not find.
+fn finite_columns(df: &DataFrame) -> Vec<bool> {
+    df.columns()
+        .iter()
+        .map(|c| {
+            c.f64().map_or(true, |ca| {
+                ca.downcast_iter()
+                    .all(|a| a.values().iter().fold(true, |all, v| all & v.is_finite()))
+            })
+        })
+        .collect()
 }
 
 fn projected_schema(schema: &Schema, projection: &[usize]) -> Schema {
@@ -263,7 +332,7 @@ fn chunk_bounds(body: &[u8]) -> Vec<usize> {
     let mut bounds = vec![0];
     let mut pos = 0;
     while body.len() - pos > target {
-        match body[pos + target..].iter().position(|&b| b == b'\n') {
+        match memchr::memchr(b'\n', &body[pos + target..]) {
             Some(k) if pos + target + k + 1 < body.len() => {
                 pos += target + k + 1;
                 bounds.push(pos);
@@ -408,21 +477,27 @@ impl Rows {
         }
         Self { starts }
     }
-    /// (chunk, index within the chunk) of row `r`.
+    /// (chunk, index within the chunk) of row `r`, which lies in chunk `k` or a later
+    /// one: rows visited in ascending order mostly stay in their chunk or step to the
+    /// next, which costs no search.
     #[inline]
-    pub(crate) fn locate(&self, r: usize) -> (usize, usize) {
-        let k = self.starts.partition_point(|&s| s <= r).saturating_sub(1);
+    pub(crate) fn locate_from(&self, k: usize, r: usize) -> (usize, usize) {
+        let k = match self.starts.get(k + 1) {
+            Some(&next) if next <= r => k + self.starts[k + 1..].partition_point(|&s| s <= r),
+            _ => k,
+        };
         (k, r - self.starts[k])
     }
 }
 
 /// A scanned column read in place, one slice per chunk (see [`Rows`]).
-pub(crate) struct Parts<'a, T>(Vec<&'a [T]>);
+pub(crate) struct Parts<'a, T>(pub(crate) Vec<&'a [T]>);
 
-impl<T: Copy> Parts<'_, T> {
+impl<'a, T> Parts<'a, T> {
+    /// Rows `from..from + len` of chunk `k`.
     #[inline]
-    pub(crate) fn at(&self, (k, i): (usize, usize)) -> T {
-        self.0[k][i]
+    pub(crate) fn run(&self, k: usize, from: usize, len: usize) -> &'a [T] {
+        &self.0[k][from..from + len]
     }
 }
 
@@ -738,7 +813,7 @@ mod tests {
         )
         .unwrap()
         .ok()
-        .map(|df| cells(&df));
+        .map(|(df, _)| cells(&df));
         (got, reference(text.as_bytes(), &schema, projection))
     }
 
