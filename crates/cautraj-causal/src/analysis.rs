@@ -1,7 +1,8 @@
 //! The whole causal analysis of a feature table (what `cautraj effects` runs): per
 //! treatment the graph's adjustment set, normalisation, GPS ATE with bootstrap and placebo,
 //! DML (causal forest or linear) with intervals and refuters, correlation diagnostics and
-//! warnings.
+//! warnings. Both estimators are reached through [`EffectEstimator`] only
+//! ([`GpsEstimator`], [`DmlEstimator`], or the caller's own via [`Estimators`]).
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -631,6 +632,13 @@ pub fn analyse_with_estimators(
         };
         let dml_est: &dyn EffectEstimator = estimators.conditional.unwrap_or(&built_in_dml);
         let fit = dml_est.estimate_refuted(&problem, &spec)?;
+        if fit.cate.len() != n || fit.cate_lower.len() != n || fit.cate_upper.len() != n {
+            return Err(CausalError::Shape(format!(
+                "{tname}: the conditional-effect estimator `{}` returned {} per-row effects for {n} rows",
+                fit.method,
+                fit.cate.len()
+            )));
+        }
         let ate_se = fit.ate_se.unwrap_or(f64::NAN);
         let refit_of = |name: &str| {
             fit.refutation(name)
@@ -688,8 +696,8 @@ pub fn analyse_with_estimators(
             .tuning
             .iter()
             .map(|tp| crate::dml::TuneScore {
-                min_leaf: setting(tp, "min_leaf") as usize,
-                sample_fraction: setting(tp, "sample_fraction"),
+                min_leaf: setting(tp, DmlEstimator::MIN_LEAF) as usize,
+                sample_fraction: setting(tp, DmlEstimator::SAMPLE_FRACTION),
                 r_loss: tp.score,
                 r_loss_local_linear: tp.alt_score,
             })
