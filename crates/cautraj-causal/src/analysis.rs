@@ -770,6 +770,23 @@ pub fn analyse_with_estimators(
     })
 }
 
+/// The placebo refits `spec` asks for: the permutation, and the noise with
+/// `placebo_noise`, each with its refuter name and seed stream (`base`, `base + 1`).
+fn placebo_runs(spec: &RefuteSpec, base: u64) -> Vec<(PlaceboKind, &'static str, u64)> {
+    let mut runs = Vec::new();
+    if spec.placebo > 0 {
+        runs.push((
+            PlaceboKind::Permutation,
+            Refutation::PLACEBO_PERMUTATION,
+            base,
+        ));
+        if spec.placebo_noise {
+            runs.push((PlaceboKind::Noise, Refutation::PLACEBO_NOISE, base + 1));
+        }
+    }
+    runs
+}
+
 /// GPS (eqs. 7–10) as an [`EffectEstimator`]: the problem's X and W together are the GPS
 /// covariates; the problem is used on its own scale. Its estimate carries the dose–response
 /// curve; its refutations are the placebo refits of the GPS ATE.
@@ -817,37 +834,21 @@ impl EffectEstimator for GpsEstimator {
             lower: g.mu_lower,
             upper: g.mu_upper,
         });
-        let kinds = [
-            (
-                PlaceboKind::Permutation,
-                Refutation::PLACEBO_PERMUTATION,
-                1,
-                true,
-            ),
-            (
-                PlaceboKind::Noise,
-                Refutation::PLACEBO_NOISE,
-                2,
-                spec.placebo_noise,
-            ),
-        ];
-        for (kind, name, stream, on) in kinds {
-            if spec.placebo > 0 && on {
-                let e = gps_placebo(
-                    t,
-                    f.as_ref(),
-                    y,
-                    &self.config,
-                    spec.placebo,
-                    kind,
-                    spec.seed ^ stream,
-                )?;
-                est.refutations.push(Refutation {
-                    kind: name.into(),
-                    real: g.ate,
-                    effects: e,
-                });
-            }
+        for (kind, name, stream) in placebo_runs(spec, 1) {
+            let e = gps_placebo(
+                t,
+                f.as_ref(),
+                y,
+                &self.config,
+                spec.placebo,
+                kind,
+                spec.seed ^ stream,
+            )?;
+            est.refutations.push(Refutation {
+                kind: name.into(),
+                real: g.ate,
+                effects: e,
+            });
         }
         Ok(est)
     }
@@ -963,38 +964,22 @@ impl EffectEstimator for DmlEstimator {
             }
         };
         let mut refutations = Vec::new();
-        let kinds = [
-            (
-                PlaceboKind::Permutation,
-                Refutation::PLACEBO_PERMUTATION,
-                3,
-                true,
-            ),
-            (
-                PlaceboKind::Noise,
-                Refutation::PLACEBO_NOISE,
-                4,
-                spec.placebo_noise,
-            ),
-        ];
-        for (kind, name, stream, on) in kinds {
-            if spec.placebo > 0 && on {
-                let e = dml_placebo(
-                    x,
-                    t,
-                    &res,
-                    &stage,
-                    self.dml.level,
-                    spec.placebo,
-                    kind,
-                    spec.seed ^ stream,
-                )?;
-                refutations.push(Refutation {
-                    kind: name.into(),
-                    real: fit.ate,
-                    effects: e,
-                });
-            }
+        for (kind, name, stream) in placebo_runs(spec, 3) {
+            let e = dml_placebo(
+                x,
+                t,
+                &res,
+                &stage,
+                self.dml.level,
+                spec.placebo,
+                kind,
+                spec.seed ^ stream,
+            )?;
+            refutations.push(Refutation {
+                kind: name.into(),
+                real: fit.ate,
+                effects: e,
+            });
         }
         if spec.random_common_cause > 0 {
             let mut e = Vec::new();

@@ -4,7 +4,7 @@
 
 mod common;
 
-use cautraj_causal::{CausalConfig, CausalError, Estimators, analyse_with_estimators};
+use cautraj_causal::{Analysis, CausalConfig, CausalError, Estimators, analyse_with_estimators};
 use cautraj_core::{EffectEstimate, EffectEstimator, EffectProblem, EstimateError};
 
 /// The unadjusted least-squares slope of y on T; per row the same effect when `per_row`.
@@ -36,16 +36,19 @@ fn small_config() -> CausalConfig {
     cfg
 }
 
-#[test]
-fn a_custom_conditional_estimator_replaces_dml_with_the_default_refuters() {
+/// `lc_vx2` on the benchmark table with `conditional` in place of DML.
+fn analyse_lc_vx2(conditional: &dyn EffectEstimator) -> Result<Analysis, CausalError> {
     let table = common::read_table(&common::fixture("benchmark_n880.csv"));
-    let slope = Slope { per_row: true };
     let est = Estimators {
-        conditional: Some(&slope),
+        conditional: Some(conditional),
         ..Estimators::default()
     };
-    let a = analyse_with_estimators(&table, &["lc_vx2"], &small_config(), &est, &|_| {})
-        .expect("analysis");
+    analyse_with_estimators(&table, &["lc_vx2"], &small_config(), &est, &|_| {})
+}
+
+#[test]
+fn a_custom_conditional_estimator_replaces_dml_with_the_default_refuters() {
+    let a = analyse_lc_vx2(&Slope { per_row: true }).expect("analysis");
     let t = &a.treatments[0];
     assert_eq!(t.dml.method, "slope");
     assert!(t.cate.theta.iter().all(|&v| v == t.dml.ate.estimate));
@@ -66,14 +69,7 @@ fn a_custom_conditional_estimator_replaces_dml_with_the_default_refuters() {
 
 #[test]
 fn a_conditional_estimator_without_per_row_effects_is_refused() {
-    let table = common::read_table(&common::fixture("benchmark_n880.csv"));
-    let slope = Slope { per_row: false };
-    let est = Estimators {
-        conditional: Some(&slope),
-        ..Estimators::default()
-    };
-    let err =
-        analyse_with_estimators(&table, &["lc_vx2"], &small_config(), &est, &|_| {}).unwrap_err();
+    let err = analyse_lc_vx2(&Slope { per_row: false }).unwrap_err();
     assert!(matches!(err, CausalError::Shape(_)), "{err}");
     assert!(
         err.to_string()

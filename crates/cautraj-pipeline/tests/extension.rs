@@ -124,6 +124,22 @@ impl Planner for Straight {
     }
 }
 
+/// A quick leader-only reproduction of 60 cases, seed 3, without the experiment's arms
+/// (the pinned reproduction's settings), with `plugins`.
+fn quick(dir: &std::path::Path, plugins: Plugins) -> ReproduceConfig {
+    ReproduceConfig {
+        data: DataSource::Simulated,
+        work_dir: dir.to_path_buf(),
+        quick: true,
+        cases: Some(60),
+        seed: 3,
+        closed_loop: false,
+        behaviours: vec![DriverBehaviour::LeaderOnly],
+        baselines: Vec::new(),
+        plugins,
+    }
+}
+
 #[test]
 fn a_custom_risk_regressor_and_planner_plug_into_the_whole_pipeline() {
     let risk = Arc::new(Proximity::default());
@@ -131,16 +147,9 @@ fn a_custom_risk_regressor_and_planner_plug_into_the_whole_pipeline() {
     let prior_fits = Arc::new(AtomicUsize::new(0));
     let straight = Arc::new(Straight::default());
     let dir = tempfile::tempdir().unwrap();
-    let cfg = ReproduceConfig {
-        data: DataSource::Simulated,
-        work_dir: dir.path().to_path_buf(),
-        quick: true,
-        cases: Some(60),
-        seed: 3,
-        closed_loop: false,
-        behaviours: vec![DriverBehaviour::LeaderOnly],
-        baselines: Vec::new(),
-        plugins: Plugins {
+    let cfg = quick(
+        dir.path(),
+        Plugins {
             risk: Some(SharedRisk(risk.clone())),
             nuisance: Some(Arc::new(Knn {
                 k: 10,
@@ -157,7 +166,7 @@ fn a_custom_risk_regressor_and_planner_plug_into_the_whole_pipeline() {
             cate_estimator: None,
             ate_estimator: None,
         },
-    };
+    );
     let rep = run(&cfg, &Silent).unwrap();
 
     // risk: the run's one model is ours, `y` is its stage-3 maximum for every case, and
@@ -232,19 +241,13 @@ fn a_custom_risk_regressor_and_planner_plug_into_the_whole_pipeline() {
 #[test]
 fn an_extra_planner_may_not_take_a_built_in_name() {
     let dir = tempfile::tempdir().unwrap();
-    let cfg = ReproduceConfig {
-        work_dir: dir.path().to_path_buf(),
-        quick: true,
-        cases: Some(60),
-        seed: 3,
-        behaviours: vec![DriverBehaviour::LeaderOnly],
-        baselines: Vec::new(),
-        plugins: Plugins {
+    let cfg = quick(
+        dir.path(),
+        Plugins {
             planners: vec![ExtraPlanner::new("baseline", Straight::default())],
             ..Plugins::default()
         },
-        ..ReproduceConfig::default()
-    };
+    );
     let err = run(&cfg, &Silent).expect_err("a taken name is an error");
     assert!(err.to_string().contains("`baseline` is taken"), "{err}");
 }
@@ -282,19 +285,13 @@ impl EffectEstimator for Slope {
 #[test]
 fn a_custom_effect_estimator_serves_every_analysis_and_the_prior() {
     let dir = tempfile::tempdir().unwrap();
-    let cfg = ReproduceConfig {
-        work_dir: dir.path().to_path_buf(),
-        quick: true,
-        cases: Some(60),
-        seed: 3,
-        behaviours: vec![DriverBehaviour::LeaderOnly],
-        baselines: Vec::new(),
-        plugins: Plugins {
+    let cfg = quick(
+        dir.path(),
+        Plugins {
             cate_estimator: Some(Arc::new(Slope)),
             ..Plugins::default()
         },
-        ..ReproduceConfig::default()
-    };
+    );
     let rep = run(&cfg, &Silent).unwrap();
     let t = rep.analysis.get("fo_vx2").unwrap();
     assert_eq!(t.dml.method, "slope");
