@@ -372,14 +372,16 @@ impl World {
                 }
             }
         }
+        // sorted by (position, index) with the keys beside the vehicles: a comparison then
+        // reads no vehicle (the lists are re-sorted every frame)
         let veh = &self.vehicles;
+        let mut keyed: Vec<(f64, u32, usize)> = Vec::new();
         for l in &mut self.lists {
-            l.sort_by(|&a, &b| {
-                veh[a]
-                    .s
-                    .total_cmp(&veh[b].s)
-                    .then(veh[a].idx.cmp(&veh[b].idx))
-            });
+            keyed.clear();
+            keyed.extend(l.iter().map(|&p| (veh[p].s, veh[p].idx, p)));
+            keyed.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            l.clear();
+            l.extend(keyed.iter().map(|k| k.2));
         }
     }
 
@@ -470,10 +472,10 @@ impl World {
         // integrate
         let t = f as f64 * DT;
         let cooldown = (self.cfg.lc_cooldown_s * FRAME_RATE as f64).round() as i64;
-        let rc = self.cfg.reactive.clone();
+        let rc = &self.cfg.reactive;
+        let geo = &self.geo;
         for p in 0..self.vehicles.len() {
             let a = self.acc[p];
-            let geo = self.geo.clone();
             let v = &mut self.vehicles[p];
             let v_new = v.v + a * DT;
             if v_new < 0.0 {
@@ -521,7 +523,7 @@ impl World {
                     self.lcs[lc.log].end_frame = Some(f);
                     if let Some(m) = lc.react {
                         v.relax = Some(Relax {
-                            at_end: reactive::headway_factor(&rc, m.desire),
+                            at_end: reactive::headway_factor(rc, m.desire),
                             since: f,
                         });
                     }
@@ -1306,11 +1308,13 @@ pub(crate) fn finalize(
         .map(|(i, r)| (r[0].frame, i as u32))
         .collect();
     present.sort();
-    let mut map: HashMap<u32, u32> = HashMap::with_capacity(present.len());
+    // highD id of every internal vehicle index (0: absent), a dense table because every
+    // neighbour id of every row is remapped through it
+    let mut map: Vec<u32> = vec![0; rows.len()];
     match id_map {
         None => {
             for (n, &(_, idx)) in present.iter().enumerate() {
-                map.insert(idx, n as u32 + 1);
+                map[idx as usize] = n as u32 + 1;
             }
         }
         Some(base) => {
@@ -1323,7 +1327,7 @@ pub(crate) fn finalize(
                         next - 1
                     }
                 };
-                map.insert(idx, id);
+                map[idx as usize] = id;
             }
         }
     }
@@ -1331,7 +1335,7 @@ pub(crate) fn finalize(
         if internal == 0 {
             0
         } else {
-            map.get(&(internal - 1)).copied().unwrap_or(0)
+            map.get(internal as usize - 1).copied().unwrap_or(0)
         }
     };
     let mut tracks: Vec<SimTrack> = Vec::with_capacity(present.len());
@@ -1347,7 +1351,7 @@ pub(crate) fn finalize(
             continue;
         };
         tracks.push(SimTrack {
-            id: map[&idx],
+            id: map[idx as usize],
             index: idx,
             class: if m.truck {
                 VehicleClass::Truck
