@@ -333,7 +333,9 @@ fn write_svg(path: &Path, svg: &str) -> Result<(), PriorError> {
         message: e.to_string(),
     };
     let dir = path.parent().filter(|p| !p.as_os_str().is_empty());
-    let mut tmp = tempfile::NamedTempFile::new_in(dir.unwrap_or(Path::new("."))).map_err(io)?;
+    let mut tmp = crate::prior::temp_builder()
+        .tempfile_in(dir.unwrap_or(Path::new(".")))
+        .map_err(io)?;
     std::io::Write::write_all(&mut tmp, svg.as_bytes()).map_err(io)?;
     tmp.persist(path).map_err(|e| io(e.error))?;
     Ok(())
