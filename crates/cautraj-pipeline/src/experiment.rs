@@ -181,6 +181,11 @@ pub struct ArmsRun {
     /// (the paper's Fig. 12 pools samples); not serialised.
     #[serde(skip)]
     pub pos_dev_samples: Vec<Vec<f64>>,
+    /// Wall seconds of the run's parts, in order: the training split's analysis and prior,
+    /// then per information setting its gain search and its arms' plans (not serialised:
+    /// the JSON files stay the same from run to run).
+    #[serde(skip)]
+    pub seconds: Vec<(String, f64)>,
 }
 
 /// The true per-case `[θ_FO, θ_FT, θ_BT]` of `cases` (raw units: per m/s of the SV's speed,
@@ -315,6 +320,7 @@ pub fn run_arms(
     let validation: Vec<usize> = val_r.iter().map(|&i| rest[i]).collect();
 
     // the analysis and the prior see the training split only
+    let t_part = std::time::Instant::now();
     observer.start("arms: causal analysis (training split)", None);
     let train_table = table.select_rows(&train.iter().map(|&i| rows[i]).collect::<Vec<_>>());
     let analysis = cautraj_causal::analyse_with_estimators(
@@ -362,6 +368,10 @@ pub fn run_arms(
         rows: Vec::new(),
         pos_dev_mean: Vec::new(),
         pos_dev_samples: Vec::new(),
+        seconds: vec![(
+            "analysis and prior (training split)".into(),
+            t_part.elapsed().as_secs_f64(),
+        )],
     };
     for &info in &settings.information {
         let windows = |idx: &[usize]| -> Vec<Option<CaseWindow>> {
@@ -374,6 +384,7 @@ pub fn run_arms(
             .zip(&theta_val)
             .map(|(w, th)| w.map(|w| (w, *th)))
             .collect();
+        let t_part = std::time::Instant::now();
         observer.start(
             &format!("arms: {behaviour}, {}: gain search", info.name()),
             None,
@@ -471,7 +482,15 @@ pub fn run_arms(
                 .push((info.name().to_string(), target_name(target).to_string(), s));
         }
 
+        out.seconds.push((
+            format!(
+                "{} information: gain search (validation split)",
+                info.name()
+            ),
+            t_part.elapsed().as_secs_f64(),
+        ));
         // plan every arm on every test case
+        let t_part = std::time::Instant::now();
         let test_windows = windows(&test);
         observer.start(
             &format!("arms: {behaviour}, {}: planning", info.name()),
@@ -516,6 +535,10 @@ pub fn run_arms(
             })
             .collect();
         observer.finish();
+        out.seconds.push((
+            format!("{} information: every arm on the test split", info.name()),
+            t_part.elapsed().as_secs_f64(),
+        ));
         // the common cases: every arm planned
         let common: Vec<usize> = (0..test.len())
             .filter(|&k| per_case[k].iter().all(Option::is_some))

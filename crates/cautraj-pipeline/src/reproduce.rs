@@ -412,6 +412,8 @@ pub struct ArmsData {
     pub behaviour: String,
     /// Simulated again for the experiment (`None`: the main data served).
     pub simulated: Option<crate::SimulatedData>,
+    /// Wall seconds spent simulating `simulated` (with its true effects); 0 without.
+    pub simulate_seconds: f64,
 }
 
 /// The closed-loop evaluation of the held-out cases.
@@ -980,11 +982,13 @@ fn run_arms_all(
         data.push(ArmsData {
             behaviour: name.to_string(),
             simulated: None,
+            simulate_seconds: 0.0,
         });
         return Ok((runs, data));
     };
     for (k, b) in cfg.behaviours.iter().enumerate() {
         let reuse = k == 0 && ex.lane_changes.len() >= MIN_ARMS_CASES;
+        let t_sim = Instant::now();
         let sim = if reuse {
             None
         } else {
@@ -999,6 +1003,11 @@ fn run_arms_all(
                 &cfg.work_dir.join(format!("data_{}", b.name())),
                 observer,
             )?)
+        };
+        let simulate_seconds = if reuse {
+            0.0
+        } else {
+            t_sim.elapsed().as_secs_f64()
         };
         let (cases, t, oracle) = match &sim {
             None => (
@@ -1030,6 +1039,7 @@ fn run_arms_all(
         data.push(ArmsData {
             behaviour: b.name().to_string(),
             simulated: sim,
+            simulate_seconds,
         });
     }
     Ok((runs, data))

@@ -987,6 +987,27 @@ pub fn render(rep: &Reproduction, timings: &[(String, f64)], total: f64) -> Resu
         .collect();
     trows.push(vec!["total".into(), format!("{total:.2}")]);
     r.table(&["stage", "seconds"], trows);
+    let mut parts: Vec<Vec<String>> = Vec::new();
+    for d in rep.arms_data.iter().filter(|d| d.simulated.is_some()) {
+        parts.push(vec![
+            d.behaviour.clone(),
+            "simulate the data (read back, extract, true effects)".into(),
+            format!("{:.2}", d.simulate_seconds),
+        ]);
+    }
+    for run in &rep.arms {
+        let who = match run.rows.first() {
+            Some(row) => format!("{}, {} baseline", run.behaviour, row.baseline),
+            None => run.behaviour.clone(),
+        };
+        for (part, secs) in &run.seconds {
+            parts.push(vec![who.clone(), part.clone(), format!("{secs:.2}")]);
+        }
+    }
+    if !parts.is_empty() {
+        r.p("The causal-prior experiment by part:");
+        r.table(&["behaviour", "part", "seconds"], parts);
+    }
     r.p(format!(
         "Machine: {} logical cores ({} rayon threads), {} {}.",
         std::thread::available_parallelism().map_or(0, |n| n.get()),

@@ -47,6 +47,28 @@ fn quick_reproduction_writes_a_complete_report() {
     ] {
         assert!(md.contains(section), "missing {section}");
     }
+    // the run's times, the experiment's by part: per behaviour, the training split's
+    // analysis and prior, and per information setting a gain search and the arms' plans
+    let parts = md
+        .split("The causal-prior experiment by part:")
+        .nth(1)
+        .expect("experiment timing table");
+    let rows: Vec<&str> = parts
+        .lines()
+        .skip_while(|l| !l.starts_with("| behaviour"))
+        .skip(2)
+        .take_while(|l| l.starts_with("| "))
+        .collect();
+    for b in ["leader-only", "reactive"] {
+        let n = |what: &str| {
+            rows.iter()
+                .filter(|r| r.starts_with(&format!("| {b}")) && r.contains(what))
+                .count()
+        };
+        assert_eq!(n("analysis and prior"), 1, "{b}: {rows:#?}");
+        assert_eq!(n("gain search"), 2, "{b}: {rows:#?}");
+        assert_eq!(n("every arm"), 2, "{b}: {rows:#?}");
+    }
     // the closed loop ran the replay and the three planners on the held-out cases: the
     // replay is the human exactly, nobody hands over to it, and the MPCs collide with no one
     let cl: serde_json::Value = serde_json::from_slice(
