@@ -180,6 +180,8 @@ pub(crate) struct World {
     pub frame: i64,
     lcs: Vec<RawLc>,
     lists: Vec<Vec<usize>>,
+    /// Scratch of [`World::build_lists`]: `(s, index, position)` of one lane's vehicles.
+    keyed: Vec<(f64, u32, usize)>,
     acc: Vec<f64>,
     /// Per vehicle, the target of the lateral rate multiplier (reactive behaviour; NaN:
     /// none).
@@ -258,6 +260,7 @@ impl World {
             frame: -warm,
             lcs: Vec::new(),
             lists: vec![Vec::new(); 2 * cfg.lanes],
+            keyed: Vec::new(),
             acc: Vec::new(),
             hes: Vec::new(),
             only_dir: None,
@@ -375,7 +378,7 @@ impl World {
         // sorted by (position, index) with the keys beside the vehicles: a comparison then
         // reads no vehicle (the lists are re-sorted every frame)
         let veh = &self.vehicles;
-        let mut keyed: Vec<(f64, u32, usize)> = Vec::new();
+        let keyed = &mut self.keyed;
         for l in &mut self.lists {
             keyed.clear();
             keyed.extend(l.iter().map(|&p| (veh[p].s, veh[p].idx, p)));
