@@ -5,7 +5,9 @@
 //! nothing inferred. A file without quote characters is memory-mapped and its body split at
 //! line ends into chunks that are parsed in parallel, each chunk by its own reader from
 //! memory; a file with a `"` anywhere is read whole by one reader that knows about quoted
-//! fields and newlines. When polars rejects a file, a slow
+//! fields and newlines. [`scan_sampled`] parses only the rows on a frame grid (highD's 5 Hz of
+//! 25 Hz tracks) and checks the others without parsing their numbers. When polars rejects a
+//! file, a slow
 //! row-by-row pass with the `csv` crate finds the first bad cell so the error can name its
 //! row and column (polars' own messages often cannot).
 
@@ -82,40 +84,81 @@ pub(crate) fn read_header(path: &Path) -> Result<Vec<String>, IngestError> {
 /// Scans `path` and returns a DataFrame holding exactly `cols`, in file row order, with no
 /// nulls and (for float columns) only finite values.
 pub(crate) fn scan(path: &Path, cols: &[ColSpec]) -> Result<DataFrame, IngestError> {
-    let header = read_header(path)?;
-    for c in cols {
-        if !header.iter().any(|h| h == c.name) {
-            return Err(IngestError::MissingColumn {
-                file: path.to_path_buf(),
-                column: c.name.to_string(),
-            });
+    let layout = Layout::of(path, cols)?;
+    let parsed = read_file(path, layout.schema.clone(), layout.projection.clone())?;
+    layout.checked(path, parsed, None)
+}
+
+/// The header of a file and what a scan of some of its columns hands polars.
+struct Layout<'a> {
+    cols: &'a [ColSpec],
+    header: Vec<String>,
+    /// Every column typed: the needed ones as asked, the others as text.
+    schema: SchemaRef,
+    /// The needed columns' indices into the header, ascending.
+    projection: Arc<Vec<usize>>,
+}
+
+impl<'a> Layout<'a> {
+    /// Reads the header of `path`: every column of `cols` must be there, no name twice.
+    fn of(path: &Path, cols: &'a [ColSpec]) -> Result<Self, IngestError> {
+        let header = read_header(path)?;
+        for c in cols {
+            if !header.iter().any(|h| h == c.name) {
+                return Err(IngestError::MissingColumn {
+                    file: path.to_path_buf(),
+                    column: c.name.to_string(),
+                });
+            }
         }
-    }
-    let mut seen = std::collections::HashSet::new();
-    if let Some(dup) = header.iter().find(|h| !seen.insert(h.as_str())) {
-        return Err(IngestError::file(path, format!("duplicate column `{dup}`")));
-    }
-    let schema: Schema = header
-        .iter()
-        .map(|h| {
-            let dtype = match cols.iter().find(|c| c.name == h) {
-                Some(c) => match c.kind {
-                    Kind::Int => DataType::Int64,
-                    Kind::Float => DataType::Float64,
-                    Kind::Str => DataType::String,
-                },
-                None => DataType::String,
-            };
-            Field::new(h.as_str().into(), dtype)
+        let mut seen = std::collections::HashSet::new();
+        if let Some(dup) = header.iter().find(|h| !seen.insert(h.as_str())) {
+            return Err(IngestError::file(path, format!("duplicate column `{dup}`")));
+        }
+        let schema: Schema = header
+            .iter()
+            .map(|h| {
+                let dtype = match cols.iter().find(|c| c.name == h) {
+                    Some(c) => match c.kind {
+                        Kind::Int => DataType::Int64,
+                        Kind::Float => DataType::Float64,
+                        Kind::Str => DataType::String,
+                    },
+                    None => DataType::String,
+                };
+                Field::new(h.as_str().into(), dtype)
+            })
+            .collect();
+        let mut projection: Vec<usize> = cols
+            .iter()
+            .filter_map(|c| header.iter().position(|h| h == c.name))
+            .collect();
+        projection.sort_unstable();
+        Ok(Self {
+            cols,
+            header,
+            schema: Arc::new(schema),
+            projection: Arc::new(projection),
         })
-        .collect();
-    let mut projection: Vec<usize> = cols
-        .iter()
-        .filter_map(|c| header.iter().position(|h| h == c.name))
-        .collect();
-    projection.sort_unstable();
-    let parsed =
-        read_file(path, Arc::new(schema), Arc::new(projection))?.and_then(|(df, finite)| {
+    }
+
+    /// Index of column `name` in the header.
+    fn index(&self, name: &str) -> Option<usize> {
+        self.header.iter().position(|h| h == name)
+    }
+
+    /// The columns of `cols` in their order, after checking that the frame polars read has
+    /// rows, no nulls and only finite floats; a rejection by polars is diagnosed row by
+    /// row. `rows` maps the frame's rows to the file's data rows (0-based; `None`: the
+    /// same).
+    fn checked(
+        &self,
+        path: &Path,
+        parsed: PolarsResult<Parsed>,
+        rows: Option<&[u32]>,
+    ) -> Result<DataFrame, IngestError> {
+        let cols = self.cols;
+        let parsed = parsed.and_then(|(df, finite)| {
             let finite: Vec<(PlSmallStr, bool)> = df
                 .get_column_names_owned()
                 .into_iter()
@@ -123,49 +166,51 @@ pub(crate) fn scan(path: &Path, cols: &[ColSpec]) -> Result<DataFrame, IngestErr
                 .collect();
             Ok((df.select(cols.iter().map(|c| c.name))?, finite))
         });
-    let (df, finite) = match parsed {
-        Ok(read) => read,
-        Err(e) => {
-            return Err(diagnose(path, &header, cols)
-                .unwrap_or_else(|| IngestError::file(path, format!("cannot parse: {e}"))));
+        let (df, finite) = match parsed {
+            Ok(read) => read,
+            Err(e) => {
+                return Err(diagnose(path, &self.header, cols)
+                    .unwrap_or_else(|| IngestError::file(path, format!("cannot parse: {e}"))));
+            }
+        };
+        if df.height() == 0 {
+            return Err(IngestError::file(path, "no data rows"));
         }
-    };
-    if df.height() == 0 {
-        return Err(IngestError::file(path, "no data rows"));
-    }
-    for c in cols {
-        // only a column in which the reading saw a non-finite value is searched for it
-        let finite = finite
-            .iter()
-            .find(|(name, _)| name == c.name)
-            .is_some_and(|&(_, ok)| ok);
-        let column = df
-            .column(c.name)
-            .map_err(|e| IngestError::file(path, e.to_string()))?;
-        if column.null_count() > 0 {
-            let s = column.as_materialized_series();
-            let idx = s
-                .is_null()
+        let row = |idx: usize| rows.map_or(idx, |r| r[idx] as usize) + 1;
+        for c in cols {
+            // only a column in which the reading saw a non-finite value is searched for it
+            let finite = finite
                 .iter()
-                .position(|v| v == Some(true))
-                .unwrap_or(0);
-            return Err(IngestError::cell(path, idx + 1, c.name, "missing value"));
-        }
-        if !finite {
-            let ca = column
-                .f64()
+                .find(|(name, _)| name == c.name)
+                .is_some_and(|&(_, ok)| ok);
+            let column = df
+                .column(c.name)
                 .map_err(|e| IngestError::file(path, e.to_string()))?;
-            if let Some(idx) = ca.into_no_null_iter().position(|v| !v.is_finite()) {
-                return Err(IngestError::cell(
-                    path,
-                    idx + 1,
-                    c.name,
-                    "not a finite number",
-                ));
+            if column.null_count() > 0 {
+                let s = column.as_materialized_series();
+                let idx = s
+                    .is_null()
+                    .iter()
+                    .position(|v| v == Some(true))
+                    .unwrap_or(0);
+                return Err(IngestError::cell(path, row(idx), c.name, "missing value"));
+            }
+            if !finite {
+                let ca = column
+                    .f64()
+                    .map_err(|e| IngestError::file(path, e.to_string()))?;
+                if let Some(idx) = ca.into_no_null_iter().position(|v| !v.is_finite()) {
+                    return Err(IngestError::cell(
+                        path,
+                        row(idx),
+                        c.name,
+                        "not a finite number",
+                    ));
+                }
             }
         }
+        Ok(df)
     }
-    Ok(df)
 }
 
 /// A frame as read, and whether each of its columns holds only finite values.
@@ -187,17 +232,9 @@ fn read_file(
     schema: SchemaRef,
     projection: Arc<Vec<usize>>,
 ) -> Result<PolarsResult<Parsed>, IngestError> {
-    let file = File::open(path).map_err(|source| IngestError::Io {
-        file: path.to_path_buf(),
-        source,
-    })?;
-    // SAFETY: the map is read-only and dropped before this function returns; like polars'
-    // own file reader, it relies on nobody truncating the file while it is being read.
-    let map = unsafe { memmap2::Mmap::map(&file) }
-        .map_err(|e| IngestError::file(path, format!("cannot map: {e}")))?;
+    let map = map_file(path)?;
     let bytes: &[u8] = &map;
-    let body_at = memchr::memchr(b'\n', bytes).map_or(bytes.len(), |p| p + 1);
-    let (head, body) = bytes.split_at(body_at);
+    let (head, body) = split_header(bytes);
     let quoted = || {
         read_csv(bytes, true, Some(b'"'), None, &schema, &projection).map(|df| {
             let finite = finite_columns(&df);
@@ -209,6 +246,24 @@ fn read_file(
     } else {
         read_body_chunks(body, &schema, &projection).unwrap_or_else(quoted)
     })
+}
+
+/// The file at `path`, memory-mapped (no copy, no fresh pages).
+fn map_file(path: &Path) -> Result<memmap2::Mmap, IngestError> {
+    let file = File::open(path).map_err(|source| IngestError::Io {
+        file: path.to_path_buf(),
+        source,
+    })?;
+    // SAFETY: the map is read-only and its callers drop it before they return; like polars'
+    // own file reader, it relies on nobody truncating the file while it is being read.
+    unsafe { memmap2::Mmap::map(&file) }
+        .map_err(|e| IngestError::file(path, format!("cannot map: {e}")))
+}
+
+/// (header line with its `\n`, body) of a file's bytes.
+fn split_header(bytes: &[u8]) -> (&[u8], &[u8]) {
+    let body_at = memchr::memchr(b'\n', bytes).map_or(bytes.len(), |p| p + 1);
+    bytes.split_at(body_at)
 }
 
 /// One public polars CSV reader over `bytes` in memory: explicit schema and projection,
@@ -275,6 +330,366 @@ fn read_body_chunks(
         return None;
     }
     Some(stack(parts.into_iter().flatten(), schema, projection))
+}
+
+/// Which rows a sampled scan ([`scan_sampled`]) parses: those whose integer `frame` is a
+/// multiple of `step`, in a file whose rows are grouped by `id` (ids never decrease) with
+/// frames increasing within each id.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Sampling<'a> {
+    pub frame: &'static str,
+    pub id: &'static str,
+    /// Columns that must hold a positive number on every row, parsed or not.
+    pub positive: &'a [&'static str],
+    pub step: i64,
+}
+
+/// What [`scan_sampled`] read.
+pub(crate) struct Sampled {
+    /// The needed columns of the rows parsed, as [`scan`] returns them.
+    pub df: DataFrame,
+    /// Data rows in the file, parsed or not.
+    pub lines: usize,
+    /// Where the rows of `df` are in the file.
+    pub rows: RowMap,
+    /// Where rows were skipped: every id of the file in order, with its first data row
+    /// (0-based), so that an id none of whose rows was parsed is not lost. `None`: every
+    /// row was parsed.
+    pub ids: Option<Vec<(i64, u32)>>,
+}
+
+/// The file rows of a frame's rows.
+pub(crate) struct RowMap(
+    /// File data row (0-based) of each row of the frame; `None`: the same row.
+    Option<Vec<u32>>,
+);
+
+impl RowMap {
+    /// The file row (1-based, as errors count rows) of row `r` of the frame.
+    pub(crate) fn line(&self, r: usize) -> usize {
+        self.0.as_ref().map_or(r, |v| v[r] as usize) + 1
+    }
+}
+
+/// [`scan`] of only the rows `sampling` keeps, where the file allows it: polars parses the
+/// kept rows, which are copied out of the memory-mapped file; every other row is checked
+/// without being parsed: its structure (the header's field count, no empty field, only
+/// characters of numbers: digits, `.`, `,`, `+`, `-`, `e`, `E`), its `frame` and `id` (as
+/// integers, grouped and increasing as [`Sampling`] says) and its positive columns (no
+/// sign, a non-zero digit before any exponent). A file that fails any of these checks, has
+/// a `"` anywhere or keeps no row is scanned whole, so the error is exactly [`scan`]'s; the
+/// one thing such checks let through is a malformed number built of those characters
+/// (`1.2.3`) in a row that is not parsed.
+pub(crate) fn scan_sampled(
+    path: &Path,
+    cols: &[ColSpec],
+    sampling: &Sampling,
+) -> Result<Sampled, IngestError> {
+    let layout = Layout::of(path, cols)?;
+    if let Some(plan) = SamplePlan::new(&layout, sampling) {
+        let map = map_file(path)?;
+        let (head, body) = split_header(&map);
+        if !head.contains(&b'"')
+            && let Some((parsed, rows)) = read_sampled(body, &layout, &plan)
+        {
+            let df = layout.checked(path, parsed, Some(&rows.rows))?;
+            return Ok(Sampled {
+                df,
+                lines: rows.lines,
+                rows: RowMap(Some(rows.rows)),
+                ids: Some(rows.ids),
+            });
+        }
+    }
+    let parsed = read_file(path, layout.schema.clone(), layout.projection.clone())?;
+    let df = layout.checked(path, parsed, None)?;
+    Ok(Sampled {
+        lines: df.height(),
+        df,
+        rows: RowMap(None),
+        ids: None,
+    })
+}
+
+/// A [`Sampling`] in header positions.
+struct SamplePlan {
+    frame: usize,
+    id: usize,
+    positive: Vec<usize>,
+    /// Fields a row must have.
+    fields: usize,
+    /// Fields a row's checks read (the leading ones).
+    read: usize,
+    step: i64,
+}
+
+impl SamplePlan {
+    /// `None` where the sampling cannot apply (a column it names is not in the header, or
+    /// `step` < 1).
+    fn new(layout: &Layout, s: &Sampling) -> Option<Self> {
+        let frame = layout.index(s.frame)?;
+        let id = layout.index(s.id)?;
+        let positive = s
+            .positive
+            .iter()
+            .map(|c| layout.index(c))
+            .collect::<Option<Vec<_>>>()?;
+        let read = positive.iter().chain([&frame, &id]).max()? + 1;
+        (s.step >= 1 && frame != id).then_some(Self {
+            frame,
+            id,
+            positive,
+            fields: layout.header.len(),
+            read,
+            step: s.step,
+        })
+    }
+}
+
+/// File rows of a sampled reading.
+struct SampledRows {
+    /// Data rows of the body.
+    lines: usize,
+    /// 0-based data row of each row parsed.
+    rows: Vec<u32>,
+    /// Each id with its first data row (see [`Sampled::ids`]).
+    ids: Vec<(i64, u32)>,
+}
+
+/// The kept rows of one chunk of the body, and what the checks across chunks need.
+struct Pick {
+    /// The kept lines, line ends included.
+    kept: Vec<u8>,
+    /// Their 0-based line numbers within the chunk.
+    rows: Vec<u32>,
+    /// Each id whose rows start in the chunk (or continue from the previous one), with
+    /// the line its rows start on.
+    ids: Vec<(i64, u32)>,
+    /// Lines in the chunk.
+    lines: usize,
+    /// (id, frame) of the chunk's first and last lines.
+    first: (i64, i64),
+    last: (i64, i64),
+}
+
+/// The body's kept rows parsed (in file order) and their file rows, or `None` when some row
+/// fails the checks of [`scan_sampled`] or no row is kept. Chunks are picked and parsed in
+/// parallel, as in [`read_body_chunks`].
+fn read_sampled(
+    body: &[u8],
+    layout: &Layout,
+    plan: &SamplePlan,
+) -> Option<(PolarsResult<Parsed>, SampledRows)> {
+    let bounds = chunk_bounds(body);
+    let failed = AtomicBool::new(false);
+    let parts: Vec<Option<(Pick, Option<PolarsResult<Parsed>>)>> = bounds
+        .par_windows(2)
+        .map(|w| {
+            if failed.load(Ordering::Relaxed) {
+                return None;
+            }
+            let Some(pick) = pick_lines(&body[w[0]..w[1]], plan) else {
+                failed.store(true, Ordering::Relaxed);
+                return None;
+            };
+            let parsed = (!pick.kept.is_empty()).then(|| {
+                read_csv(
+                    &pick.kept,
+                    false,
+                    None,
+                    Some(1),
+                    &layout.schema,
+                    &layout.projection,
+                )
+                .map(|df| {
+                    let finite = finite_columns(&df);
+                    (df, finite)
+                })
+            });
+            Some((pick, parsed))
+        })
+        .collect();
+    if failed.into_inner() {
+        return None;
+    }
+    let parts: Vec<(Pick, Option<PolarsResult<Parsed>>)> =
+        parts.into_iter().collect::<Option<_>>()?;
+    if parts
+        .windows(2)
+        .any(|p| !in_order(p[0].0.last, p[1].0.first))
+    {
+        return None;
+    }
+    let mut rows = Vec::new();
+    let mut ids: Vec<(i64, u32)> = Vec::new();
+    let mut lines = 0usize;
+    let mut frames = Vec::new();
+    for (pick, parsed) in parts {
+        let at = u32::try_from(lines).ok()?;
+        rows.extend(pick.rows.iter().map(|&r| at + r));
+        for &(id, r) in &pick.ids {
+            // an id's rows that go on from the previous chunk
+            if ids.last().is_none_or(|&(last, _)| last != id) {
+                ids.push((id, at + r));
+            }
+        }
+        lines += pick.lines;
+        frames.extend(parsed);
+    }
+    u32::try_from(lines).ok()?;
+    if rows.is_empty() {
+        return None;
+    }
+    let parsed = stack(frames.into_iter(), &layout.schema, &layout.projection);
+    Some((parsed, SampledRows { lines, rows, ids }))
+}
+
+/// Whether the row `next` (id, frame) may follow the row `prev`: a later id, or the same
+/// id at a later frame.
+fn in_order(prev: (i64, i64), next: (i64, i64)) -> bool {
+    next.0 > prev.0 || (next.0 == prev.0 && next.1 > prev.1)
+}
+
+/// The kept lines of a chunk of whole lines (see [`read_sampled`]), or `None` when a line
+/// fails a check.
+fn pick_lines(chunk: &[u8], plan: &SamplePlan) -> Option<Pick> {
+    // an empty field inside a line (a row's first and last fields are checked below)
+    if memchr::memmem::find(chunk, b",,").is_some() {
+        return None;
+    }
+    let mut kept = Vec::with_capacity(chunk.len() / plan.step as usize + 256);
+    let mut rows = Vec::new();
+    let mut ids = Vec::new();
+    let mut fields: Vec<&[u8]> = Vec::with_capacity(plan.read);
+    let mut first = None;
+    let mut last = (i64::MIN, i64::MIN);
+    let mut rem = 0;
+    let mut line_no = 0u32;
+    let mut start = 0;
+    while start < chunk.len() {
+        let end = memchr::memchr(b'\n', &chunk[start..]).map_or(chunk.len(), |e| start + e);
+        let next = (end + 1).min(chunk.len());
+        let mut line = &chunk[start..end];
+        if let [rest @ .., b'\r'] = line {
+            line = rest;
+        }
+        let (numeric, commas) = number_text(line);
+        if !numeric
+            || commas + 1 != plan.fields
+            || line.first() == Some(&b',')
+            || line.last() == Some(&b',')
+        {
+            return None;
+        }
+        // the leading fields the checks read (the line has enough: its commas were counted)
+        fields.clear();
+        let mut from = 0;
+        for (k, &b) in line.iter().enumerate() {
+            if b == b',' {
+                fields.push(&line[from..k]);
+                from = k + 1;
+                if fields.len() == plan.read {
+                    break;
+                }
+            }
+        }
+        if fields.len() < plan.read {
+            fields.push(&line[from..]);
+        }
+        let frame = parse_int(fields[plan.frame])?;
+        let id = parse_int(fields[plan.id])?;
+        if !plan.positive.iter().all(|&k| looks_positive(fields[k])) {
+            return None;
+        }
+        // frame mod step: counted on from the previous line where the frame is its next
+        // (most lines), so that few lines pay a 64-bit division
+        if first.is_none() {
+            first = Some((id, frame));
+            rem = frame.rem_euclid(plan.step);
+        } else if !in_order(last, (id, frame)) {
+            return None;
+        } else if id == last.0 && frame == last.1 + 1 {
+            rem = if rem + 1 == plan.step { 0 } else { rem + 1 };
+        } else {
+            rem = frame.rem_euclid(plan.step);
+        }
+        if line_no == 0 || id != last.0 {
+            ids.push((id, line_no));
+        }
+        last = (id, frame);
+        if rem == 0 {
+            kept.extend_from_slice(&chunk[start..next]);
+            rows.push(line_no);
+        }
+        line_no = line_no.checked_add(1)?;
+        start = next;
+    }
+    Some(Pick {
+        kept,
+        rows,
+        ids,
+        lines: line_no as usize,
+        first: first?,
+        last,
+    })
+}
+
+/// (whether `line` holds only characters of numbers and commas, its number of commas).
+/// Without early exits and in blocks of 32 bytes with byte-wide counts, so that the loop
+/// vectorises (a count widened to 64 bits per byte ran four bytes per step).
+fn number_text(line: &[u8]) -> (bool, usize) {
+    // `+ , - .` and the digits are 0x2B..=0x39 bar `/`; `e` and `E` differ in bit 0x20
+    let allowed =
+        |b: u8| ((b.wrapping_sub(b'+') <= b'9' - b'+') & (b != b'/')) | ((b | 0x20) == b'e');
+    let block = |bytes: &[u8]| {
+        let mut ok = true;
+        let mut commas = 0u8;
+        for &b in bytes {
+            ok &= allowed(b);
+            commas += u8::from(b == b',');
+        }
+        (ok, commas)
+    };
+    let mut blocks = line.chunks_exact(32);
+    let (mut ok, mut commas) = (true, 0usize);
+    for b in &mut blocks {
+        let (k, c) = block(b);
+        ok &= k;
+        commas += usize::from(c);
+    }
+    let (k, c) = block(blocks.remainder());
+    (ok & k, commas + usize::from(c))
+}
+
+/// An integer written as an optional `-` and 1 to 18 digits (anything else, though polars
+/// might read it, sends the file to the whole scan).
+fn parse_int(text: &[u8]) -> Option<i64> {
+    let (neg, digits) = match text {
+        [b'-', rest @ ..] => (true, rest),
+        _ => (false, text),
+    };
+    if digits.is_empty() || digits.len() > 18 {
+        return None;
+    }
+    let mut v = 0i64;
+    for &b in digits {
+        let d = b.wrapping_sub(b'0');
+        if d > 9 {
+            return None;
+        }
+        v = v * 10 + i64::from(d);
+    }
+    Some(if neg { -v } else { v })
+}
+
+/// Whether a number's text (already known to hold only number characters) is positive:
+/// no `-` in front and a non-zero digit before any exponent.
+fn looks_positive(text: &[u8]) -> bool {
+    text.first() != Some(&b'-')
+        && text
+            .iter()
+            .take_while(|&&b| b != b'e' && b != b'E')
+            .any(|&b| (b'1'..=b'9').contains(&b))
 }
 
 /// The chunks' frames stacked in order (the empty frame of the projection for none), and
@@ -835,6 +1250,146 @@ mod tests {
         }
         // and the variants are not all failures
         assert!(ok >= 20, "{ok} variants read");
+    }
+
+    /// A table for the sampled scan: ids grouped, frames rising within an id, positive
+    /// widths; `defect` spoils it at line `at` (0-based data line).
+    fn sampled_text(rows: &[(u8, u8, i64)], defect: Option<(usize, u8)>, crlf: bool) -> String {
+        let mut lines = vec!["frame,id,w,x,note".to_string()];
+        let (mut id, mut frame) = (1i64, 0i64);
+        for &(gap, new_id, x) in rows {
+            if new_id % 5 == 0 {
+                id += 1 + i64::from(new_id % 3);
+                frame = i64::from(gap) - 3;
+            } else {
+                frame += 1 + i64::from(gap % 2);
+            }
+            let w = 0.5 + (x.rem_euclid(7)) as f64;
+            lines.push(format!("{frame},{id},{w},{}.5,{}", x, x / 3));
+        }
+        if let Some((at, what)) = defect
+            && lines.len() > 1
+        {
+            let at = 1 + at % (lines.len() - 1);
+            let mut f: Vec<String> = lines[at].split(',').map(str::to_string).collect();
+            match what {
+                0 => f[3] = "nan".into(),
+                1 => f[3] = String::new(),
+                2 => {
+                    f.pop();
+                }
+                3 => f.push("9".into()),
+                4 => f[2] = "0.00".into(),
+                5 => f[2] = "-1".into(),
+                6 => f[4] = "\"q\"".into(),
+                7 => f[3] = "1.2.3".into(),
+                8 => f[0] = "x".into(),
+                9 => f = vec![String::new()],
+                10 => f[1] = "0".into(),
+                _ => f[0] = "-100000".into(),
+            }
+            lines[at] = f.join(",");
+        }
+        let eol = if crlf { "\r\n" } else { "\n" };
+        lines.join(eol) + eol
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig {
+            cases: 200,
+            rng_seed: proptest::test_runner::RngSeed::Fixed(0x5A3),
+            ..proptest::prelude::ProptestConfig::default()
+        })]
+        /// The sampled scan reads what the whole scan reads, restricted to the kept rows, with
+        /// their file rows; it fails exactly where the whole scan fails, and falls back to the
+        /// whole scan on a row that fails its checks (a non-positive width, a row out of
+        /// order); the one defect it may miss is a malformed number in a row it skips.
+        #[test]
+        fn sampled_scan_is_the_whole_scan_restricted(
+            rows in proptest::collection::vec(
+                (0u8..6, 0u8..40, -5000i64..5000),
+                0..300,
+            ),
+            defect in proptest::option::of((0usize..300, 0u8..12)),
+            crlf in proptest::prelude::any::<bool>(),
+            step in 1i64..6,
+        ) {
+            let text = sampled_text(&rows, defect, crlf);
+            let dir = tempfile::tempdir().unwrap();
+            let path = dir.path().join("t.csv");
+            std::fs::write(&path, &text).unwrap();
+            let cols = [int("frame"), int("id"), float("w"), float("x")];
+            let sampling = Sampling { frame: "frame", id: "id", positive: &["w"], step };
+            let whole = scan(&path, &cols);
+            let sampled = scan_sampled(&path, &cols, &sampling);
+            match (whole, sampled) {
+                (Ok(w), Ok(s)) => {
+                    proptest::prop_assert_eq!(s.lines, w.height());
+                    let frames = w.column("frame").unwrap().i64().unwrap();
+                    let kept: Vec<usize> = match &s.rows.0 {
+                        Some(_) => (0..w.height())
+                            .filter(|&r| frames.get(r).unwrap().rem_euclid(step) == 0)
+                            .collect(),
+                        None => (0..w.height()).collect(),
+                    };
+                    proptest::prop_assert_eq!(s.df.height(), kept.len());
+                    for (r, &k) in kept.iter().enumerate() {
+                        proptest::prop_assert_eq!(s.rows.line(r), k + 1);
+                    }
+                    if let Some(ids) = &s.ids {
+                        let all = w.column("id").unwrap().i64().unwrap();
+                        let want: Vec<(i64, u32)> = (0..w.height())
+                            .filter(|&r| r == 0 || all.get(r) != all.get(r - 1))
+                            .map(|r| (all.get(r).unwrap(), r as u32))
+                            .collect();
+                        proptest::prop_assert_eq!(ids, &want);
+                    }
+                    let idx = IdxCa::from_vec("i".into(), kept.iter().map(|&k| k as IdxSize).collect());
+                    let want = w.take(&idx).unwrap();
+                    proptest::prop_assert!(s.df.equals(&want), "{} vs {}", s.df, want);
+                    if matches!(defect, Some((_, 4 | 5))) || s.df.height() == 0 {
+                        proptest::prop_assert!(s.rows.0.is_none());
+                    }
+                }
+                (Err(w), Err(s)) => proptest::prop_assert_eq!(w.to_string(), s.to_string()),
+                (Err(w), Ok(s)) => {
+                    let skipped = matches!(defect, Some((_, 7)));
+                    proptest::prop_assert!(skipped && s.rows.0.is_some(), "{w}");
+                }
+                (Ok(_), Err(s)) => proptest::prop_assert!(false, "only the sampled scan fails: {s}"),
+            }
+        }
+    }
+
+    #[test]
+    fn sampled_scan_reads_only_kept_rows() {
+        let text = "frame,id,w,x,note\n0,1,2,1.5,a\n1,1,2,2.5,b\n2,1,2,3.5,c\n1,2,2,4.5,d\n";
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.csv");
+        // a note column of text falls back to the whole scan; without it, rows 1 and 3 kept
+        std::fs::write(&path, text).unwrap();
+        let cols = [int("frame"), int("id"), float("x")];
+        let sampling = Sampling {
+            frame: "frame",
+            id: "id",
+            positive: &["w"],
+            step: 2,
+        };
+        let s = scan_sampled(&path, &cols, &sampling).unwrap();
+        assert!(s.rows.0.is_none());
+        assert_eq!((s.lines, s.df.height()), (4, 4));
+        std::fs::write(
+            &path,
+            text.replace(",a", ",1")
+                .replace(",b", ",2")
+                .replace(",c", ",3")
+                .replace(",d", ",4"),
+        )
+        .unwrap();
+        let s = scan_sampled(&path, &cols, &sampling).unwrap();
+        assert_eq!((s.lines, s.df.height()), (4, 2));
+        assert_eq!((s.rows.line(0), s.rows.line(1)), (1, 3));
+        assert_eq!(f64s(&s.df, "x"), vec![1.5, 3.5]);
     }
 
     #[test]

@@ -2,6 +2,7 @@
 //! [`Recording`] in the road frame at 5 Hz (docs/FORMATS.md section 1.1).
 
 use std::collections::HashMap;
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use cautraj_core::{
@@ -11,7 +12,8 @@ use cautraj_core::{
 use rayon::prelude::*;
 
 use crate::csvscan::{
-    Parts, Rows, f64_parts, f64s, float, i64_parts, i64s, int, scan, string, strs,
+    Parts, RowMap, Rows, Sampled, Sampling, f64_parts, f64s, float, i64_parts, i64s, int, scan,
+    scan_sampled, string, strs,
 };
 use crate::error::IngestError;
 
@@ -391,22 +393,33 @@ pub fn read_recording(files: &HighdFiles) -> Result<Recording, IngestError> {
             _ => int(c),
         })
         .collect();
-    // the two small files are read while the tracks are parsed (otherwise one core idles
-    // through them); their errors still come first, as when they were read first
-    let ((meta, tmeta), df) = rayon::join(
-        || {
-            (
-                read_recording_meta(&files.recording_meta),
-                read_tracks_meta(&files.tracks_meta),
-            )
-        },
-        || scan(path, &specs),
+    // the recording meta file first: its frame rate says which rows are kept
+    let meta = read_recording_meta(&files.recording_meta)?;
+    let step = (meta.frame_rate / SAMPLE_RATE_HZ).round() as i64;
+    let sampling = Sampling {
+        frame: "frame",
+        id: "id",
+        positive: &["width", "height"],
+        step,
+    };
+    // the tracks meta file is read while the tracks are parsed (otherwise one core idles
+    // through it); its errors still come first, as when it was read first
+    let (tmeta, sampled) = rayon::join(
+        || read_tracks_meta(&files.tracks_meta),
+        || scan_sampled(path, &specs, &sampling),
     );
-    let (meta, tmeta, mut df) = (meta?, tmeta?, df?);
+    let (tmeta, sampled) = (tmeta?, sampled?);
+    let Sampled {
+        mut df,
+        lines: rows_read,
+        rows: file_rows,
+        ids,
+    } = sampled;
     let n = df.height();
     let rows = Rows::of(&mut df);
     let cols = TrackColumns {
         path,
+        file_rows: &file_rows,
         rows: &rows,
         frame: i64_parts(&df, "frame"),
         x: f64_parts(&df, "x"),
@@ -423,7 +436,7 @@ pub fn read_recording(files: &HighdFiles) -> Result<Recording, IngestError> {
             .map(|c| i64_parts(&df, c))
             .collect(),
         frame_rate: meta.frame_rate,
-        step: (meta.frame_rate / SAMPLE_RATE_HZ).round() as i64,
+        step,
     };
     // ids are read once per row by the grouping below, so they get one contiguous copy
     let id = i64s(&df, "id");
@@ -449,18 +462,37 @@ pub fn read_recording(files: &HighdFiles) -> Result<Recording, IngestError> {
         spans.push(start..end);
         start = end;
     }
+    // the tracks in id order, each with the file row it starts on: the spans of the rows
+    // read and, where rows were skipped, the ids none of whose rows was read (a track
+    // without states, as when every row is read and none is on the 5 Hz grid)
+    let groups: Vec<(i64, usize, Option<Range<usize>>)> = match &ids {
+        None => spans
+            .into_iter()
+            .map(|span| {
+                let first = order[span.start] as usize;
+                (id[first], file_rows.line(first), Some(span))
+            })
+            .collect(),
+        Some(all) => {
+            let mut spans = spans.into_iter().peekable();
+            all.iter()
+                .map(|&(vid, row)| {
+                    let read = spans.next_if(|s| id[order[s.start] as usize] == vid);
+                    (vid, row as usize + 1, read)
+                })
+                .collect()
+        }
+    };
     // tracks are independent, so they are built in parallel; the first error in track
     // order is the one the serial loop over the tracks would have met first
-    let built: Vec<Result<Track, IngestError>> = spans
+    let built: Vec<Result<Track, IngestError>> = groups
         .into_par_iter()
-        .map(|span| {
-            let rows = &order[span];
-            let first = rows[0] as usize;
-            let vid = as_id(path, id[first], first + 1, "id")?;
+        .map(|(raw, row, span)| {
+            let vid = as_id(path, raw, row, "id")?;
             let Some(&mk) = meta_index.get(&vid) else {
                 return Err(IngestError::cell(
                     path,
-                    first + 1,
+                    row,
                     "id",
                     format!(
                         "track id {vid} is not listed in {}",
@@ -468,7 +500,7 @@ pub fn read_recording(files: &HighdFiles) -> Result<Recording, IngestError> {
                     ),
                 ));
             };
-            cols.track(vid, &tmeta[mk], rows)
+            cols.track(vid, &tmeta[mk], span.map_or(&[][..], |s| &order[s]))
         })
         .collect();
     let tracks = built.into_iter().collect::<Result<Vec<_>, _>>()?;
@@ -479,7 +511,7 @@ pub fn read_recording(files: &HighdFiles) -> Result<Recording, IngestError> {
         speed_limit: meta.speed_limit,
         carriageways: carriageways(&meta),
         tracks,
-        rows_read: n,
+        rows_read,
         label: format!("{:02}", files.id),
     })
 }
@@ -492,6 +524,8 @@ fn as_id(path: &Path, v: i64, row: usize, column: &str) -> Result<u32, IngestErr
 /// The scanned columns of a tracks file, read in place.
 struct TrackColumns<'a> {
     path: &'a Path,
+    /// The file rows of the frame's rows.
+    file_rows: &'a RowMap,
     rows: &'a Rows,
     frame: Parts<'a, i64>,
     x: Parts<'a, f64>,
@@ -509,8 +543,8 @@ struct TrackColumns<'a> {
 }
 
 impl<'a> TrackColumns<'a> {
-    /// The track of vehicle `vid` from its rows (ascending row indices): every row checked,
-    /// the 5 Hz ones in the road frame.
+    /// The track of vehicle `vid` from its rows (ascending row indices): every row read
+    /// checked, the 5 Hz ones in the road frame.
     fn track(&self, vid: u32, m: &TrackMeta, rows: &[u32]) -> Result<Track, IngestError> {
         let path = self.path;
         let step = self.step;
@@ -549,7 +583,7 @@ impl<'a> TrackColumns<'a> {
             let lane = self.lane.run(k, j0, len);
             let nb: [&[i64]; 8] = std::array::from_fn(|c| self.nb[c].run(k, j0, len));
             for (q, ((&f, &w), &h)) in frames.iter().zip(ws).zip(hs).enumerate() {
-                let row = r0 + q + 1;
+                let row = self.file_rows.line(r0 + q);
                 if f == prev_frame {
                     return Err(IngestError::cell(
                         path,

@@ -10,7 +10,8 @@
 //! Reading uses polars' eager, public API only (no lazy engine, no crate-internal
 //! functions): the dataset CSV files go through `CsvReader` with an explicit schema and a
 //! projection onto the needed columns, quote-free files split at line ends and the chunks
-//! parsed in parallel; the pipeline's Parquet tables through `ParquetReader`.
+//! parsed in parallel (highD tracks: only the rows on the 5 Hz grid, the others checked
+//! without being parsed); the pipeline's Parquet tables through `ParquetReader`.
 //!
 //! ## Example
 //!

@@ -179,6 +179,56 @@ fn zero_size_vehicles() {
     );
 }
 
+/// Only the rows on the 5 Hz grid are parsed; the others (here rows 7 and 8: frames 7 and
+/// 8 of id 1) are still checked for what the reader relies on (width and height, frame
+/// order, the field count, no empty or non-numeric field), and any such defect is reported
+/// exactly as when every row is parsed. A malformed number made of number characters in a
+/// skipped row is the one thing that goes unnoticed: the row's values are never used.
+#[test]
+fn rows_off_the_5_hz_grid_are_checked_not_parsed() {
+    let (_d, f) = with_edit("01_tracks.csv", |l| set_field(&mut l[7], 4, "0.00"));
+    let (file, row, col, msg) = cell(read_recording(&f).unwrap_err());
+    assert_eq!(
+        (file.as_str(), row, col.as_str(), msg.as_str()),
+        ("01_tracks.csv", 7, "width", "zero-size vehicle")
+    );
+    let (_d, f) = with_edit("01_tracks.csv", |l| set_field(&mut l[8], 2, "nan"));
+    let (_, row, col, msg) = cell(read_recording(&f).unwrap_err());
+    assert_eq!((row, col.as_str()), (8, "x"));
+    assert!(msg.contains("finite"), "{msg}");
+    let (_d, f) = with_edit("01_tracks.csv", |l| set_field(&mut l[8], 2, "1.2.3"));
+    let spoilt = read_recording(&f).unwrap();
+    let clean = read_recording(&HighdFiles::in_dir(&fixture_dir(), 1)).unwrap();
+    assert_eq!(spoilt.tracks, clean.tracks);
+    // on the grid, the same value is an error naming its cell
+    let (_d, f) = with_edit("01_tracks.csv", |l| set_field(&mut l[10], 2, "1.2.3"));
+    let (_, row, col, _) = cell(read_recording(&f).unwrap_err());
+    assert_eq!((row, col.as_str()), (10, "x"));
+}
+
+/// A vehicle none of whose rows lies on the 5 Hz grid is still a track (without states),
+/// and every row of the file counts as read.
+#[test]
+fn a_vehicle_off_the_grid_is_kept() {
+    // id 1 keeps only frames 1 to 4
+    let (_d, f) = with_edit("01_tracks.csv", |l| {
+        let header = l[0].clone();
+        l.retain(|line| {
+            let mut it = line.split(',');
+            let (frame, id) = (it.next().unwrap(), it.next().unwrap());
+            *line == header || id != "1" || frame.parse::<i64>().unwrap() < 5
+        });
+    });
+    let rec = read_recording(&f).unwrap();
+    let clean = read_recording(&HighdFiles::in_dir(&fixture_dir(), 1)).unwrap();
+    assert_eq!(rec.tracks.len(), clean.tracks.len());
+    let t1 = rec.track(1).unwrap();
+    assert!(t1.states.is_empty());
+    assert_eq!(t1.neighbours.as_deref(), Some(&[][..]));
+    assert_eq!(rec.rows_read, clean.rows_read - (298 - 4));
+    assert_eq!(rec.tracks[1..], clean.tracks[1..]);
+}
+
 /// Tracks are built in parallel and the meta files read while the tracks are parsed, yet
 /// the error is the first one a reading in order meets: of two bad tracks the earlier one
 /// (row 100, id 1, before row 5828, id 20), and a bad tracks meta file before either.
