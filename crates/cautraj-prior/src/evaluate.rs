@@ -1178,6 +1178,19 @@ pub struct GainSearch {
     pub improvement_z: Option<f64>,
 }
 
+impl GainSearch {
+    /// The gains whose grid minimum lies on the grid's largest value, where the search
+    /// cannot tell whether larger gains do better still: `(α0 on its edge, β0 on its edge)`
+    /// (an axis with a single value, or a minimum at 0, is never on the edge).
+    pub fn minimum_on_edge(&self) -> (bool, bool) {
+        let Some((a, b, _)) = self.grid_minimum else {
+            return (false, false);
+        };
+        let on = |grid: &[f64], v: f64| grid.len() > 1 && v > 0.0 && grid.iter().all(|&g| g <= v);
+        (on(&self.alpha_grid, a), on(&self.beta_grid, b))
+    }
+}
+
 /// Chooses `α_0, β_0` on a seeded validation split of `cases` by grid search, minimising
 /// the mean (over cases) of the mean position deviation from the human trajectory; cases
 /// where the causal planner fails at some grid point are dropped from every grid point.
@@ -1453,6 +1466,37 @@ fn summarise_search(
 mod tests {
     use super::*;
     use cautraj_core::{CompletionRule, Lane, Side};
+
+    #[test]
+    fn a_minimum_on_the_largest_gain_is_on_the_edge() {
+        let search = |a: f64, b: f64| GainSearch {
+            alpha_grid: vec![0.0, 0.1, 0.3],
+            beta_grid: vec![0.0, 0.3],
+            mean_deviation: Vec::new(),
+            alpha0: a,
+            beta0: b,
+            best_deviation: 1.0,
+            baseline_deviation: Some(1.1),
+            validation: Vec::new(),
+            grid_minimum: Some((a, b, 1.0)),
+            improvement_z: Some(-3.0),
+        };
+        assert_eq!(search(0.3, 0.3).minimum_on_edge(), (true, true));
+        assert_eq!(search(0.1, 0.3).minimum_on_edge(), (false, true));
+        assert_eq!(search(0.3, 0.0).minimum_on_edge(), (true, false));
+        assert_eq!(search(0.0, 0.0).minimum_on_edge(), (false, false));
+        // a single-value axis has no edge to lie on, even at a positive value
+        let single = GainSearch {
+            beta_grid: vec![0.3],
+            ..search(0.1, 0.3)
+        };
+        assert_eq!(single.minimum_on_edge(), (false, false));
+        let none = GainSearch {
+            grid_minimum: None,
+            ..search(0.3, 0.3)
+        };
+        assert_eq!(none.minimum_on_edge(), (false, false));
+    }
 
     #[test]
     fn the_is_metrics_use_the_callers_risk_model() {

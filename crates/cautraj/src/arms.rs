@@ -37,8 +37,21 @@ pub fn report_section(r: &mut Report, runs: &[ArmsRun]) -> Result<()> {
     let o = |x: Option<f64>| x.map_or("–".to_string(), |p| format!("{p:.2e}"));
     for run in runs {
         let baseline = run.rows.first().map_or("tuned", |a| a.baseline.as_str());
+        let grid = run.searches.first().map_or(String::new(), |(_, _, s)| {
+            let list = |v: &[f64]| {
+                v.iter()
+                    .map(|x| x.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            };
+            format!(
+                " Gain grid: α0 ∈ {{{}}}, β0 ∈ {{{}}}.",
+                list(&s.alpha_grid),
+                list(&s.beta_grid)
+            )
+        });
         r.p(format!(
-            "**{}** drivers, {} baseline: {} training, {} validation, {} test cases ({} with true effects).",
+            "**{}** drivers, {} baseline: {} training, {} validation, {} test cases ({} with true effects).{grid}",
             run.behaviour, baseline, run.n_train, run.n_validation, run.n_test, run.n_with_truth
         ));
         let rows = run
@@ -99,9 +112,20 @@ pub fn report_section(r: &mut Report, runs: &[ArmsRun]) -> Result<()> {
                     s.baseline_deviation.map_or("–".into(), |v| num(v, 4)),
                     s.improvement_z.map_or("–".into(), |z| num(z, 2)),
                     format!("{} / {}", num(s.alpha0, 4), num(s.beta0, 3)),
+                    match s.minimum_on_edge() {
+                        (true, true) => "α0, β0".into(),
+                        (true, false) => "α0".into(),
+                        (false, true) => "β0".into(),
+                        (false, false) => "–".to_string(),
+                    },
                 ]
             })
             .collect();
+        let edges = run
+            .searches
+            .iter()
+            .filter(|(_, _, s)| s.minimum_on_edge() != (false, false))
+            .count();
         r.table(
             &[
                 "information",
@@ -111,9 +135,16 @@ pub fn report_section(r: &mut Report, runs: &[ArmsRun]) -> Result<()> {
                 "baseline (m)",
                 "z",
                 "taken α0 / β0",
+                "minimum on the grid's edge",
             ],
             searches,
         );
+        if edges > 0 {
+            r.p(format!(
+                "{edges} of {} searches find their minimum on the largest gain of the grid, so larger gains may do better still: the tuned arms and the arms that take the safe-gap minimum's gains (uniform, permuted, oracle) may understate what the extra eq. 41 terms can do. `cautraj reproduce --arm-grid wide` searches up to α0 = β0 = 3 (about twice the search time).",
+                run.searches.len()
+            ));
+        }
         // one box per arm, one sample per information setting
         let infos: Vec<String> = {
             let mut v: Vec<String> = Vec::new();

@@ -122,6 +122,37 @@ fn error_chain(e: &anyhow::Error) -> String {
 #[cfg(test)]
 mod tests {
     use super::error_chain;
+    use super::{Cli, Command};
+    use clap::Parser;
+
+    /// `--arm-grid wide` widens every experiment preset's gain grid, and only that.
+    #[test]
+    fn the_arm_grid_flag_widens_every_preset() {
+        let config = |extra: &[&str]| {
+            let args = ["cautraj", "reproduce", "--baseline", "both"]
+                .iter()
+                .chain(extra);
+            match Cli::parse_from(args).command {
+                Command::Reproduce(a) => a.config().unwrap(),
+                _ => unreachable!(),
+            }
+        };
+        let default = config(&[]);
+        let wide = config(&["--arm-grid", "wide"]);
+        assert_eq!(default.baselines.len(), 2);
+        assert_eq!(wide.baselines.len(), 2);
+        for (d, w) in default.baselines.iter().zip(&wide.baselines) {
+            assert_eq!(d.grid, cautraj_pipeline::ArmSettings::default().grid);
+            assert_eq!(w.grid.alpha0.last(), Some(&3.0));
+            assert_eq!(w.grid.beta0.last(), Some(&3.0));
+            assert!(
+                w.grid.alpha0.len() * w.grid.beta0.len() > d.grid.alpha0.len() * d.grid.beta0.len()
+            );
+            // everything else as the preset has it
+            assert_eq!(w.baseline, d.baseline);
+            assert_eq!(w.planner, d.planner);
+        }
+    }
 
     #[test]
     fn a_cause_already_printed_is_not_repeated() {

@@ -53,6 +53,17 @@ pub struct ReproduceArgs {
     /// weights), `paper` (the paper-like under-damped weights of eq. 35) or `both`.
     #[arg(long, value_enum, default_value_t = BaselineArg::Tuned)]
     pub baseline: BaselineArg,
+    /// Gain grid of the causal-prior experiment's searches: `default` (α0 up to 0.3, β0 up
+    /// to 0.3, 18 points) or `wide` (both up to 3, 40 points, about twice the search time).
+    #[arg(long, value_enum, default_value_t = GridArg::Default)]
+    pub arm_grid: GridArg,
+}
+
+/// `--arm-grid` of the reproduction.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum GridArg {
+    Default,
+    Wide,
 }
 
 /// `--baseline` of the reproduction.
@@ -291,7 +302,15 @@ impl ReproduceArgs {
             seed: self.seed,
             closed_loop: self.closed_loop,
             behaviours: self.behaviour.behaviours(),
-            baselines: self.baseline.presets(),
+            baselines: self
+                .baseline
+                .presets()
+                .into_iter()
+                .map(|s| match self.arm_grid {
+                    GridArg::Default => s,
+                    GridArg::Wide => s.wide_grid(),
+                })
+                .collect(),
             plugins: Default::default(),
         })
     }

@@ -192,6 +192,12 @@ fn quick_reproduction_writes_a_complete_report() {
         }
     }
     assert!(out.path().join("planning/planning_arms.json").exists());
+    // the experiment states its gain grid and whether each search's minimum is on its edge
+    assert!(
+        md.contains("Gain grid: α0 ∈ {0, 0.001, 0.01, 0.03, 0.1, 0.3}, β0 ∈ {0, 0.1, 0.3}."),
+        "the report names the gain grid"
+    );
+    assert!(md.contains("| minimum on the grid's edge |"));
     // the strict SV rule on the same recordings: the default's cases less the sv_changed
     // ones, with effects for all eight treatments
     let sv = &summary["sv_rule"];
