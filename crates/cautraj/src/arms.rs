@@ -140,8 +140,18 @@ pub fn report_section(r: &mut Report, runs: &[ArmsRun]) -> Result<()> {
             searches,
         );
         if edges > 0 {
+            let wide = cautraj_pipeline::ArmSettings::default().wide_grid().grid;
+            let is_wide = run
+                .searches
+                .first()
+                .is_some_and(|(_, _, s)| s.alpha_grid == wide.alpha0 && s.beta_grid == wide.beta0);
+            let wider = if is_wide {
+                "This is already the wide grid; a wider one is `ArmSettings::grid` of the pipeline library."
+            } else {
+                "`cautraj reproduce --arm-grid wide` searches up to α0 = β0 = 3 (about twice the search time)."
+            };
             r.p(format!(
-                "{edges} of {} searches find their minimum on the largest gain of the grid, so larger gains may do better still: the tuned arms and the arms that take the safe-gap minimum's gains (uniform, permuted, oracle) may understate what the extra eq. 41 terms can do. `cautraj reproduce --arm-grid wide` searches up to α0 = β0 = 3 (about twice the search time).",
+                "{edges} of {} searches find their minimum on the largest gain of the grid, so larger gains may do better still: the tuned arms and the arms that take the safe-gap minimum's gains (uniform, permuted, oracle) may understate what the extra eq. 41 terms can do. {wider}",
                 run.searches.len()
             ));
         }
