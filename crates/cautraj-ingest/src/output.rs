@@ -16,36 +16,16 @@ use crate::extract::{Extraction, RejectedCase};
 /// Column of every output table with the recording's own name ([`cautraj_core::Recording::label`]).
 pub const RECORDING_LABEL: &str = "recording_label";
 
-/// A temporary file that becomes an output: created with mode 0666 less the umask, as
-/// `File::create` would (tempfile's own default, 0600, would leave the output readable by
-/// its owner only once renamed into place).
-fn temp_builder() -> tempfile::Builder<'static, 'static> {
-    let mut b = tempfile::Builder::new();
-    #[cfg(unix)]
-    b.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
-    b
-}
-
-/// Writes `bytes_fn`'s output to `path` atomically (temp file in the same folder + rename).
+/// Writes `write`'s output to `path` atomically ([`cautraj_io::write_atomic`]: a temporary
+/// file in the same folder, then a rename), creating the folder if needed.
 pub fn write_atomic(
     path: &Path,
     write: impl FnOnce(&mut std::fs::File) -> Result<(), String>,
 ) -> Result<(), IngestError> {
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
+    let dir = cautraj_io::folder_of(path);
     std::fs::create_dir_all(dir).map_err(|e| IngestError::write(dir, e))?;
-    let mut tmp = temp_builder()
-        .tempfile_in(dir)
-        .map_err(|e| IngestError::write(path, e))?;
-    write(tmp.as_file_mut()).map_err(|e| IngestError::write(path, e))?;
-    tmp.as_file_mut()
-        .flush()
-        .map_err(|e| IngestError::write(path, e))?;
-    tmp.persist(path)
-        .map_err(|e| IngestError::write(path, e.error))?;
-    Ok(())
+    cautraj_io::write_atomic(path, |f| write(f).map_err(std::io::Error::other))
+        .map_err(|e| IngestError::write(path, e))
 }
 
 fn table_frame(table: &FeatureTable, with_ids: bool) -> Result<DataFrame, PolarsError> {
@@ -342,21 +322,4 @@ pub fn write_outputs(
         f.write_all(&json).map_err(|e| e.to_string())
     })?;
     Ok(paths)
-}
-
-#[cfg(all(test, unix))]
-mod output_mode {
-    use std::os::unix::fs::PermissionsExt;
-
-    #[test]
-    fn an_output_gets_the_mode_of_a_plainly_created_file() {
-        let dir = tempfile::tempdir().unwrap();
-        let plain = dir.path().join("plain");
-        std::fs::File::create(&plain).unwrap();
-        let tmp = super::temp_builder().tempfile_in(dir.path()).unwrap();
-        let out = dir.path().join("out");
-        tmp.persist(&out).unwrap();
-        let mode = |p: &std::path::Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
-        assert_eq!(mode(&out), mode(&plain));
-    }
 }

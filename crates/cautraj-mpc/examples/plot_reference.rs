@@ -13,7 +13,6 @@
 //! (default `target/examples/plot_reference.svg`).
 
 use std::error::Error;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use cautraj_core::InteractionRisk;
@@ -169,15 +168,10 @@ fn main() -> Result<(), Box<dyn Error>> {
     Ok(())
 }
 
-/// Writes `svg` to `out` atomically: a temporary file in the same folder, then a rename.
+/// Writes `svg` to `out` atomically (a temporary file beside it, then a rename), creating
+/// its folder.
 fn write_svg(out: &Path, svg: &str) -> Result<(), Box<dyn Error>> {
-    let dir = match out.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    std::fs::create_dir_all(dir)?;
-    let mut tmp = tempfile::NamedTempFile::new_in(dir)?;
-    tmp.write_all(svg.as_bytes())?;
-    tmp.persist(out)?;
+    std::fs::create_dir_all(cautraj_io::folder_of(out))?;
+    cautraj_io::write_bytes(out, svg.as_bytes())?;
     Ok(())
 }

@@ -199,26 +199,9 @@ pub fn run_benchmark_scenario(json: &str) -> Result<(Vec<PlanRow>, Stats), MpcEr
     BenchmarkScenario::from_json(json, SolverConfig::default())?.run()
 }
 
-/// A temporary file that becomes an output: created with mode 0666 less the umask, as
-/// `File::create` would (tempfile's own default, 0600, would leave the output readable by
-/// its owner only once renamed into place).
-fn temp_builder() -> tempfile::Builder<'static, 'static> {
-    let mut b = tempfile::Builder::new();
-    #[cfg(unix)]
-    b.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
-    b
-}
-
 fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<(), MpcError> {
-    let io = |e: std::io::Error| MpcError::Io(format!("{}: {e}", path.display()));
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(std::path::Path::new("."));
-    let mut tmp = temp_builder().tempfile_in(dir).map_err(io)?;
-    std::io::Write::write_all(&mut tmp, bytes).map_err(io)?;
-    tmp.persist(path).map_err(|e| io(e.error))?;
-    Ok(())
+    cautraj_io::write_bytes(path, bytes)
+        .map_err(|e| MpcError::Io(format!("{}: {e}", path.display())))
 }
 
 /// The whole `cautraj plan --scenario FILE --out plan.csv [--stats stats.json]` command:
@@ -271,22 +254,5 @@ mod tests {
         let missing = plan_command(&dir.join("nope.json"), &out, None);
         assert!(matches!(missing, Err(MpcError::Io(m)) if m.contains("nope.json")));
         std::fs::remove_dir_all(&dir).unwrap();
-    }
-}
-
-#[cfg(all(test, unix))]
-mod output_mode {
-    use std::os::unix::fs::PermissionsExt;
-
-    #[test]
-    fn an_output_gets_the_mode_of_a_plainly_created_file() {
-        let dir = tempfile::tempdir().unwrap();
-        let plain = dir.path().join("plain");
-        std::fs::File::create(&plain).unwrap();
-        let tmp = super::temp_builder().tempfile_in(dir.path()).unwrap();
-        let out = dir.path().join("out");
-        tmp.persist(&out).unwrap();
-        let mode = |p: &std::path::Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
-        assert_eq!(mode(&out), mode(&plain));
     }
 }

@@ -328,17 +328,10 @@ pub fn overlay_cases(eval: &Evaluation) -> Vec<(&'static str, &CaseResult)> {
 
 /// Writes an SVG string atomically (temporary file in the same folder, then rename).
 fn write_svg(path: &Path, svg: &str) -> Result<(), PriorError> {
-    let io = |e: std::io::Error| PriorError::Io {
+    cautraj_io::write_bytes(path, svg.as_bytes()).map_err(|e| PriorError::Io {
         path: path.display().to_string(),
         message: e.to_string(),
-    };
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty());
-    let mut tmp = crate::prior::temp_builder()
-        .tempfile_in(dir.unwrap_or(Path::new(".")))
-        .map_err(io)?;
-    std::io::Write::write_all(&mut tmp, svg.as_bytes()).map_err(io)?;
-    tmp.persist(path).map_err(|e| io(e.error))?;
-    Ok(())
+    })
 }
 
 /// The figures of an evaluation as `(file name, SVG)`: `deviation_boxplots.svg` (per

@@ -417,31 +417,14 @@ impl PriorWeights {
     }
 }
 
-/// A temporary file that becomes an output: created with mode 0666 less the umask, as
-/// `File::create` would (tempfile's own default, 0600, would leave the output readable by
-/// its owner only once renamed into place).
-pub(crate) fn temp_builder() -> tempfile::Builder<'static, 'static> {
-    let mut b = tempfile::Builder::new();
-    #[cfg(unix)]
-    b.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
-    b
-}
-
 /// Writes `bytes` to `path` through a temporary sibling file and a rename.
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), PriorError> {
     let io = |e: std::io::Error| PriorError::Io {
         path: path.display().to_string(),
         message: e.to_string(),
     };
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(io)?;
-    let mut tmp = temp_builder().tempfile_in(dir).map_err(io)?;
-    std::io::Write::write_all(&mut tmp, bytes).map_err(io)?;
-    tmp.persist(path).map_err(|e| io(e.error))?;
-    Ok(())
+    std::fs::create_dir_all(cautraj_io::folder_of(path)).map_err(io)?;
+    cautraj_io::write_bytes(path, bytes).map_err(io)
 }
 
 /// Feature matrix of `names`, checking presence and finiteness.
@@ -902,22 +885,5 @@ mod tests {
                 }
             }}
         }
-    }
-}
-
-#[cfg(all(test, unix))]
-mod output_mode {
-    use std::os::unix::fs::PermissionsExt;
-
-    #[test]
-    fn an_output_gets_the_mode_of_a_plainly_created_file() {
-        let dir = tempfile::tempdir().unwrap();
-        let plain = dir.path().join("plain");
-        std::fs::File::create(&plain).unwrap();
-        let tmp = super::temp_builder().tempfile_in(dir.path()).unwrap();
-        let out = dir.path().join("out");
-        tmp.persist(&out).unwrap();
-        let mode = |p: &std::path::Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
-        assert_eq!(mode(&out), mode(&plain));
     }
 }

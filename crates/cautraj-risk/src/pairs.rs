@@ -140,16 +140,6 @@ pub fn pairs_csv(input: &Path, output: &Path, kind: FieldKind) -> Result<usize, 
     pairs_csv_with(input, output, &config)
 }
 
-/// A temporary file that becomes an output: created with mode 0666 less the umask, as
-/// `File::create` would (tempfile's own default, 0600, would leave the output readable by
-/// its owner only once renamed into place).
-fn temp_builder() -> tempfile::Builder<'static, 'static> {
-    let mut b = tempfile::Builder::new();
-    #[cfg(unix)]
-    b.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
-    b
-}
-
 /// [`pairs_csv`] with a full configuration.
 pub fn pairs_csv_with(
     input: &Path,
@@ -166,13 +156,10 @@ pub fn pairs_csv_with(
             output.display()
         )));
     }
-    let dir = output
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
+    let dir = cautraj_io::folder_of(output);
     // a uniquely named temporary file beside the output, renamed into place when complete
     // (removed on any error)
-    let mut tmp = temp_builder()
+    let mut tmp = cautraj_io::temp_builder()
         .tempfile_in(dir)
         .map_err(|e| io("cannot create in", dir, e))?;
     let rows = process_pairs(
@@ -183,21 +170,4 @@ pub fn pairs_csv_with(
     tmp.persist(output)
         .map_err(|e| io("cannot rename to", output, e.error))?;
     Ok(rows)
-}
-
-#[cfg(all(test, unix))]
-mod output_mode {
-    use std::os::unix::fs::PermissionsExt;
-
-    #[test]
-    fn an_output_gets_the_mode_of_a_plainly_created_file() {
-        let dir = tempfile::tempdir().unwrap();
-        let plain = dir.path().join("plain");
-        std::fs::File::create(&plain).unwrap();
-        let tmp = super::temp_builder().tempfile_in(dir.path()).unwrap();
-        let out = dir.path().join("out");
-        tmp.persist(&out).unwrap();
-        let mode = |p: &std::path::Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
-        assert_eq!(mode(&out), mode(&plain));
-    }
 }

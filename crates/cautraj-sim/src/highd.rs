@@ -215,28 +215,15 @@ pub fn to_highd_files(rec_id: u32, sim: &SimOutput) -> Result<HighdTexts, SimErr
     })
 }
 
-/// A temporary file that becomes an output: created with mode 0666 less the umask, as
-/// `File::create` would (tempfile's own default, 0600, would leave the output readable by
-/// its owner only once renamed into place).
-fn temp_builder() -> tempfile::Builder<'static, 'static> {
-    let mut b = tempfile::Builder::new();
-    #[cfg(unix)]
-    b.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
-    b
-}
-
 /// Writes `dir/name` atomically: a uniquely named temporary file in `dir`, renamed into
 /// place (so a reader never sees half a file, and concurrent writers never share a
 /// temporary name).
 pub(crate) fn write_atomic(dir: &Path, name: &str, contents: &str) -> Result<PathBuf, SimError> {
     let path = dir.join(name);
-    let io = |p: &Path, e: std::io::Error| SimError::Io {
-        path: p.display().to_string(),
+    cautraj_io::write_bytes(&path, contents.as_bytes()).map_err(|e| SimError::Io {
+        path: path.display().to_string(),
         source: e,
-    };
-    let mut tmp = temp_builder().tempfile_in(dir).map_err(|e| io(dir, e))?;
-    std::io::Write::write_all(&mut tmp, contents.as_bytes()).map_err(|e| io(&path, e))?;
-    tmp.persist(&path).map_err(|e| io(&path, e.error))?;
+    })?;
     Ok(path)
 }
 
@@ -382,22 +369,5 @@ mod tests {
         assert_eq!(RECORDING_META_HEADER.split(',').count(), 15);
         assert_eq!(TRACKS_META_HEADER.split(',').count(), 16);
         assert_eq!(TRACKS_HEADER.split(',').count(), 25);
-    }
-}
-
-#[cfg(all(test, unix))]
-mod output_mode {
-    use std::os::unix::fs::PermissionsExt;
-
-    #[test]
-    fn an_output_gets_the_mode_of_a_plainly_created_file() {
-        let dir = tempfile::tempdir().unwrap();
-        let plain = dir.path().join("plain");
-        std::fs::File::create(&plain).unwrap();
-        let tmp = super::temp_builder().tempfile_in(dir.path()).unwrap();
-        let out = dir.path().join("out");
-        tmp.persist(&out).unwrap();
-        let mode = |p: &std::path::Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
-        assert_eq!(mode(&out), mode(&plain));
     }
 }
