@@ -376,7 +376,7 @@ impl RowMap {
 /// without being parsed: its structure (the header's field count, no empty field, only
 /// characters of numbers: digits, `.`, `,`, `+`, `-`, `e`, `E`), its `frame` and `id` (as
 /// integers, grouped and increasing as [`Sampling`] says) and its positive columns (no
-/// sign, a non-zero digit before any exponent). A file that fails any of these checks, has
+/// minus sign, a non-zero digit before any exponent). A file that fails any of these checks, has
 /// a `"` anywhere or keeps no row is scanned whole, so the error is exactly [`scan`]'s; the
 /// one thing such checks let through is a malformed number built of those characters
 /// (`1.2.3`) in a row that is not parsed.
