@@ -86,7 +86,7 @@ pub(crate) fn read_header(path: &Path) -> Result<Vec<String>, IngestError> {
 pub(crate) fn scan(path: &Path, cols: &[ColSpec]) -> Result<DataFrame, IngestError> {
     let layout = Layout::of(path, cols)?;
     let parsed = read_file(path, layout.schema.clone(), layout.projection.clone())?;
-    layout.checked(path, parsed, None)
+    layout.checked(path, parsed, &RowMap(None))
 }
 
 /// The header of a file and what a scan of some of its columns hands polars.
@@ -149,13 +149,12 @@ impl<'a> Layout<'a> {
 
     /// The columns of `cols` in their order, after checking that the frame polars read has
     /// rows, no nulls and only finite floats; a rejection by polars is diagnosed row by
-    /// row. `rows` maps the frame's rows to the file's data rows (0-based; `None`: the
-    /// same).
+    /// row. `rows` says which file row each of the frame's rows is.
     fn checked(
         &self,
         path: &Path,
         parsed: PolarsResult<Parsed>,
-        rows: Option<&[u32]>,
+        rows: &RowMap,
     ) -> Result<DataFrame, IngestError> {
         let cols = self.cols;
         let parsed = parsed.and_then(|(df, finite)| {
@@ -176,7 +175,6 @@ impl<'a> Layout<'a> {
         if df.height() == 0 {
             return Err(IngestError::file(path, "no data rows"));
         }
-        let row = |idx: usize| rows.map_or(idx, |r| r[idx] as usize) + 1;
         for c in cols {
             // only a column in which the reading saw a non-finite value is searched for it
             let finite = finite
@@ -193,7 +191,12 @@ impl<'a> Layout<'a> {
                     .iter()
                     .position(|v| v == Some(true))
                     .unwrap_or(0);
-                return Err(IngestError::cell(path, row(idx), c.name, "missing value"));
+                return Err(IngestError::cell(
+                    path,
+                    rows.line(idx),
+                    c.name,
+                    "missing value",
+                ));
             }
             if !finite {
                 let ca = column
@@ -202,7 +205,7 @@ impl<'a> Layout<'a> {
                 if let Some(idx) = ca.into_no_null_iter().position(|v| !v.is_finite()) {
                     return Err(IngestError::cell(
                         path,
-                        row(idx),
+                        rows.line(idx),
                         c.name,
                         "not a finite number",
                     ));
@@ -392,17 +395,18 @@ pub(crate) fn scan_sampled(
         if !head.contains(&b'"')
             && let Some((parsed, rows)) = read_sampled(body, &layout, &plan)
         {
-            let df = layout.checked(path, parsed, Some(&rows.rows))?;
+            let map = RowMap(Some(rows.rows));
+            let df = layout.checked(path, parsed, &map)?;
             return Ok(Sampled {
                 df,
                 lines: rows.lines,
-                rows: RowMap(Some(rows.rows)),
+                rows: map,
                 ids: Some(rows.ids),
             });
         }
     }
     let parsed = read_file(path, layout.schema.clone(), layout.projection.clone())?;
-    let df = layout.checked(path, parsed, None)?;
+    let df = layout.checked(path, parsed, &RowMap(None))?;
     Ok(Sampled {
         lines: df.height(),
         df,
@@ -526,6 +530,8 @@ fn read_sampled(
     let mut frames = Vec::new();
     for (pick, parsed) in parts {
         let at = u32::try_from(lines).ok()?;
+        // every row number of the file must fit a u32 (else the whole scan reads it)
+        u32::try_from(lines + pick.lines).ok()?;
         rows.extend(pick.rows.iter().map(|&r| at + r));
         for &(id, r) in &pick.ids {
             // an id's rows that go on from the previous chunk
@@ -536,7 +542,6 @@ fn read_sampled(
         lines += pick.lines;
         frames.extend(parsed);
     }
-    u32::try_from(lines).ok()?;
     if rows.is_empty() {
         return None;
     }

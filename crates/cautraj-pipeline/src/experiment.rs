@@ -72,9 +72,9 @@ pub struct ArmSettings {
 
 impl ArmSettings {
     /// The same settings with a wider gain grid (α0 up to 3, β0 up to 3: 40 points instead
-    /// of 18, so the searches take about twice as long). On the default data the `av`
-    /// setting's grid minimum lies on the default grid's largest β0 (and, for one search,
-    /// α0); this grid shows where it lies beyond.
+    /// of 18, so the searches take about twice as long), for when the default grid's
+    /// minimum lies on its largest gain ([`cautraj_prior::GainSearch::minimum_on_edge`]), as
+    /// the `av` setting's does on the default simulated data.
     pub fn wide_grid(mut self) -> Self {
         self.grid.alpha0 = vec![0.0, 0.001, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0];
         self.grid.beta0 = vec![0.0, 0.1, 0.3, 1.0, 3.0];
