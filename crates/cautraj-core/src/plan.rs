@@ -76,7 +76,11 @@ pub struct Plan {
 pub struct SolverStats {
     /// Optimisation problems solved.
     pub solves: usize,
-    /// Mean solver iterations per problem.
+    /// Problems solved in closed form, without the iterative solver (for the MPC: those
+    /// whose unconstrained minimiser met every constraint).
+    #[serde(default)]
+    pub closed_form: usize,
+    /// Mean solver iterations per problem (closed-form solves count 0).
     pub iterations_mean: f64,
     /// Steps whose solution needed a positive slack (a softened constraint).
     pub slack_steps: usize,

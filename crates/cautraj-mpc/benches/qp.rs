@@ -14,13 +14,18 @@ fn variants() -> Vec<(&'static str, SolverConfig)> {
         equilibrate: true,
         iterative_refinement: true,
         screen_rows: false,
+        unconstrained_first: false,
         ..SolverConfig::default()
     };
     let sparse = SolverConfig {
         formulation: Formulation::Sparse,
         ..plain.clone()
     };
-    let tuned = SolverConfig::default();
+    // every QP through clarabel
+    let tuned = SolverConfig {
+        unconstrained_first: false,
+        ..SolverConfig::default()
+    };
     vec![
         (
             "1_sparse_slackrows_clarabeldefaults",
@@ -46,7 +51,7 @@ fn variants() -> Vec<(&'static str, SolverConfig)> {
                 ..plain.clone()
             },
         ),
-        ("6_condensed_noequil_noir_screen_DEFAULT", tuned.clone()),
+        ("6_condensed_noequil_noir_screen", tuned.clone()),
         (
             "7_default_tol1e-6",
             SolverConfig {
@@ -61,6 +66,8 @@ fn variants() -> Vec<(&'static str, SolverConfig)> {
                 ..tuned.clone()
             },
         ),
+        // the unconstrained minimiser first, clarabel only when a bound is active
+        ("9_unconstrained_first_DEFAULT", SolverConfig::default()),
     ]
 }
 
@@ -107,8 +114,8 @@ fn bench(c: &mut Criterion) {
         assert!(first.status.is_ok(), "{name}: {:?}", first.status);
         let (n, m, nnzp, nnza) = qp.size();
         eprintln!(
-            "{name}: n={n} m={m} nnzP={nnzp} nnzA={nnza} iterations={}",
-            first.iterations
+            "{name}: n={n} m={m} nnzP={nnzp} nnzA={nnza} iterations={} closed form: {}",
+            first.iterations, first.unconstrained
         );
         c.bench_function(&format!("qp_solve/{name}"), |b| {
             b.iter(|| {

@@ -11,7 +11,11 @@ const REPS: usize = 40;
 
 fn main() {
     let only = std::env::args().filter(|a| a != "--bench").nth(1);
-    let base = SolverConfig::default();
+    // every QP through clarabel, except in the last variant
+    let base = SolverConfig {
+        unconstrained_first: false,
+        ..SolverConfig::default()
+    };
     let sparse = SolverConfig {
         formulation: Formulation::Sparse,
         ..base.clone()
@@ -130,6 +134,7 @@ fn main() {
                 ..sparse.clone()
             },
         ),
+        ("DEFAULT_unconstrained_first", SolverConfig::default()),
     ];
     println!(
         "{:<28} {:>4} {:>4} {:>5} {:>5} {:>7} {:>10} {:>10}",

@@ -483,6 +483,7 @@ impl BaselineMpc {
                 fallbacks: stats.fallbacks,
                 solver: Some(cautraj_core::SolverStats {
                     solves: stats.qp_solves,
+                    closed_form: stats.unconstrained_solves,
                     iterations_mean: stats.iterations_mean,
                     slack_steps: stats.slack_steps,
                 }),
@@ -541,7 +542,11 @@ mod tests {
         assert_eq!(planner.plan(&scenario()).unwrap(), out.plan);
         let solver = out.plan.solver.expect("an MPC reports its solves");
         assert_eq!(solver.solves, out.stats.qp_solves);
-        assert!(solver.solves >= 30 && solver.iterations_mean > 0.0);
+        assert!(solver.solves >= 30);
+        // a gentle lane change leaves the bounds inactive: the unconstrained minimiser is
+        // the optimum of most solves
+        assert!(2 * solver.closed_form > solver.solves, "{solver:?}");
+        assert!(solver.closed_form <= solver.solves);
         // and its prefix is exactly the plan's first steps
         for n in [1, 2, 7, 30, 40] {
             let pre = planner.plan_prefix(&scenario(), n).unwrap();

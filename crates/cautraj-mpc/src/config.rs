@@ -135,6 +135,11 @@ pub struct SolverConfig {
     /// acceleration limits provably imply them (exact; a separate reusable solver per
     /// row set).
     pub screen_rows: bool,
+    /// Try the minimiser of the cost alone first (condensed formulation only): when it
+    /// satisfies every inequality row, no constraint is active and it is the QP's optimum
+    /// (exact, the problem being convex), so clarabel is not called. Otherwise, or when
+    /// the Hessian is not positive definite, clarabel solves the QP as usual.
+    pub unconstrained_first: bool,
     pub equilibrate: bool,
     pub iterative_refinement: bool,
     /// Absolute/relative gap and feasibility tolerance.
@@ -150,6 +155,7 @@ impl Default for SolverConfig {
             formulation: Formulation::Condensed,
             slack_nonneg_rows: false,
             screen_rows: true,
+            unconstrained_first: true,
             equilibrate: false,
             iterative_refinement: false,
             tol: 1e-8,

@@ -10,7 +10,8 @@
 //!   (eqs. 21–25, the paper's misprinted A\[3,2\] and C\[3\] corrected);
 //! * [`qp`]: the QP of one MPC step on clarabel with a fixed sparsity pattern reused through
 //!   data updates (eqs. 29–40), with an extension point ([`ExtraStateCost`]) for the
-//!   causal-prior terms of eq. 41;
+//!   causal-prior terms of eq. 41; a QP whose unconstrained minimiser meets every
+//!   constraint is solved in closed form instead (exact: no constraint is active);
 //! * [`mpc`]: iterated linearisation with fallback and the closed loop;
 //! * [`baseline`]: the baseline planner (reference + MPC) implementing
 //!   [`cautraj_core::Planner`];

@@ -12,7 +12,10 @@ use crate::qp::{ExtraStateCost, MpcQp, QpData, QpStatus};
 pub struct QpStat {
     pub status: QpStatus,
     pub iterations: u32,
-    /// clarabel `solve()` wall time, µs (timed here, not clarabel's own figure).
+    /// The unconstrained minimiser was the optimum; clarabel was not called.
+    pub unconstrained: bool,
+    /// clarabel `solve()` (or unconstrained solve and row check) wall time, µs (timed
+    /// here, not clarabel's own figure).
     pub solve_us: f64,
     /// Assembly + data update wall time, µs.
     pub update_us: f64,
@@ -192,6 +195,7 @@ impl Mpc {
                     qps.push(QpStat {
                         status: sol.status,
                         iterations: sol.iterations,
+                        unconstrained: sol.unconstrained,
                         solve_us: sol.solve_us,
                         update_us: sol.update_us,
                         du: 0.0,
@@ -207,6 +211,7 @@ impl Mpc {
                 qps.push(QpStat {
                     status: sol.status,
                     iterations: sol.iterations,
+                    unconstrained: sol.unconstrained,
                     solve_us: sol.solve_us,
                     update_us: sol.update_us,
                     du,
@@ -334,11 +339,15 @@ pub struct PlanRow {
 pub struct Stats {
     pub steps: usize,
     pub qp_solves: usize,
+    /// Solves whose optimum was the unconstrained minimiser (clarabel not called).
+    #[serde(default)]
+    pub unconstrained_solves: usize,
     pub fallbacks: usize,
     pub solve_us_median: f64,
     pub solve_us_max: f64,
     /// Median wall time of a whole MPC step (all iterates, assembly, rollout), µs.
     pub step_us_median: f64,
+    /// Mean interior-point iterations per solve (unconstrained solves count 0).
     pub iterations_mean: f64,
     /// Steps whose plan used a positive slack.
     pub slack_steps: usize,
@@ -365,6 +374,11 @@ impl Stats {
         Self {
             steps: per_step.len(),
             qp_solves,
+            unconstrained_solves: per_step
+                .iter()
+                .flat_map(|s| &s.qps)
+                .filter(|q| q.unconstrained)
+                .count(),
             fallbacks: per_step.iter().filter(|s| s.fallback).count(),
             solve_us_median: median(&solve),
             solve_us_max,

@@ -133,11 +133,15 @@ pub struct QpSolution {
     pub states: Vec<State>,
     /// Slacks ε_1..ε_T.
     pub slacks: Vec<f64>,
-    /// Interior-point iterations.
+    /// Interior-point iterations (0 when the unconstrained minimiser was the optimum).
     pub iterations: u32,
+    /// The solution is the minimiser of the cost alone, which satisfied every row
+    /// ([`crate::SolverConfig::unconstrained_first`]); clarabel was not called.
+    pub unconstrained: bool,
     /// Constraint rows of the row set used (after screening).
     pub rows: usize,
-    /// Wall time of clarabel's `solve()` (µs), measured here.
+    /// Wall time of clarabel's `solve()`, or of the unconstrained solve and its row check
+    /// (µs), measured here.
     pub solve_us: f64,
     /// Wall time of assembling and updating the data (µs).
     pub update_us: f64,
@@ -770,6 +774,7 @@ impl MpcQp {
             states: Vec::new(),
             slacks: Vec::new(),
             iterations: 0,
+            unconstrained: false,
             rows: 0,
             solve_us: 0.0,
             update_us,
@@ -790,6 +795,24 @@ impl MpcQp {
             return fail(QpStatus::InvalidData, 0.0);
         }
         self.last = idx;
+        if self.cfg.solver.unconstrained_first && lay.form == Formulation::Condensed {
+            let update_us = t0.elapsed().as_secs_f64() * 1e6;
+            let t1 = Instant::now();
+            if let Some(z) = self.unconstrained_optimum(lay) {
+                let (inputs, states, slacks) = unpack(&self.gm, &self.hv, &z, lay);
+                return QpSolution {
+                    status: QpStatus::Solved,
+                    inputs,
+                    states,
+                    slacks,
+                    iterations: 0,
+                    unconstrained: true,
+                    rows: lay.m(),
+                    solve_us: t1.elapsed().as_secs_f64() * 1e6,
+                    update_us,
+                };
+            }
+        }
         let settings = self.settings();
         let mut p_vals = std::mem::take(&mut self.p_vals);
         let mut a_vals = std::mem::take(&mut self.a_vals);
@@ -862,45 +885,71 @@ impl MpcQp {
             f.rows = m;
             return f;
         }
-        let z = &sol.x;
-        let t_h = lay.t;
-        let inputs: Vec<Input> = (0..t_h).map(|t| [z[lay.u(t, 0)], z[lay.u(t, 1)]]).collect();
-        let slacks: Vec<f64> = (1..=t_h).map(|t| z[lay.e(t)]).collect();
-        let states: Vec<State> = match lay.form {
-            Formulation::Sparse => (1..=t_h)
-                .map(|t| {
-                    [
-                        z[lay.x(t, 0)],
-                        z[lay.x(t, 1)],
-                        z[lay.x(t, 2)],
-                        z[lay.x(t, 3)],
-                    ]
-                })
-                .collect(),
-            Formulation::Condensed => (0..t_h)
-                .map(|t| {
-                    let mut s = [0.0; 4];
-                    for (k, sk) in s.iter_mut().enumerate() {
-                        let row = 4 * t + k;
-                        let mut v = self.hv[row];
-                        for col in 0..2 * (t + 1) {
-                            v += self.gm.get(row, col) * z[col];
-                        }
-                        *sk = v;
-                    }
-                    s
-                })
-                .collect(),
-        };
+        let (inputs, states, slacks) = unpack(&self.gm, &self.hv, &sol.x, lay);
         QpSolution {
             status,
             inputs,
             states,
             slacks,
             iterations,
+            unconstrained: false,
             rows: m,
             solve_us,
             update_us,
         }
     }
+
+    /// The minimiser of the assembled cost `zᵀHz + gᵀz` alone, `z = −H⁻¹g / 2` (Cholesky),
+    /// if H is positive definite and `z` satisfies every inequality row `A z ≤ b` of `lay`
+    /// (condensed form: there are no equality rows). A convex QP whose unconstrained
+    /// minimiser is feasible has it as its optimum, with every multiplier zero.
+    fn unconstrained_optimum(&self, lay: Layout) -> Option<Vec<f64>> {
+        let n = lay.n();
+        let h = nalgebra::DMatrix::from_row_slice(n, n, &self.h.v[..n * n]);
+        let rhs = nalgebra::DVector::from_iterator(n, self.g[..n].iter().map(|g| -0.5 * g));
+        let z = h.cholesky()?.solve(&rhs);
+        if !z.iter().all(|x| x.is_finite()) {
+            return None;
+        }
+        let cols = self.a.cols;
+        let feasible = (0..lay.m()).all(|r| {
+            let row = &self.a.v[r * cols..r * cols + n];
+            row.iter().zip(z.iter()).map(|(a, z)| a * z).sum::<f64>() <= self.b[r]
+        });
+        feasible.then(|| z.iter().copied().collect())
+    }
+}
+
+/// Inputs, predicted states and slacks of a solution vector `z` of `lay`.
+fn unpack(gm: &Dense, hv: &[f64], z: &[f64], lay: Layout) -> (Vec<Input>, Vec<State>, Vec<f64>) {
+    let t_h = lay.t;
+    let inputs: Vec<Input> = (0..t_h).map(|t| [z[lay.u(t, 0)], z[lay.u(t, 1)]]).collect();
+    let slacks: Vec<f64> = (1..=t_h).map(|t| z[lay.e(t)]).collect();
+    let states: Vec<State> = match lay.form {
+        Formulation::Sparse => (1..=t_h)
+            .map(|t| {
+                [
+                    z[lay.x(t, 0)],
+                    z[lay.x(t, 1)],
+                    z[lay.x(t, 2)],
+                    z[lay.x(t, 3)],
+                ]
+            })
+            .collect(),
+        Formulation::Condensed => (0..t_h)
+            .map(|t| {
+                let mut s = [0.0; 4];
+                for (k, sk) in s.iter_mut().enumerate() {
+                    let row = 4 * t + k;
+                    let mut v = hv[row];
+                    for col in 0..2 * (t + 1) {
+                        v += gm.get(row, col) * z[col];
+                    }
+                    *sk = v;
+                }
+                s
+            })
+            .collect(),
+    };
+    (inputs, states, slacks)
 }

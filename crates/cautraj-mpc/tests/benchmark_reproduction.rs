@@ -79,8 +79,13 @@ fn both_formulations_and_settings_agree_on_the_benchmark() {
             }
         }
     }
-    // looser interior-point tolerance (one iteration fewer) and clarabel's own defaults
+    // every QP through clarabel, a looser interior-point tolerance (one iteration fewer)
+    // and clarabel's own defaults
     for solver in [
+        SolverConfig {
+            unconstrained_first: false,
+            ..SolverConfig::default()
+        },
         SolverConfig {
             tol: 1e-6,
             ..SolverConfig::default()

@@ -215,6 +215,64 @@ proptest! {
     }
 
     #[test]
+    fn the_unconstrained_shortcut_is_exact(
+        case in arb_case(Formulation::Condensed),
+        w in (0.0..3.0f64, 0.0..3.0f64, -3.0..3.0f64, -2.0..2.0f64),
+    ) {
+        let (alpha, beta, dx, dv) = w;
+        let extra: Vec<ExtraStateCost> = (1..=case.cfg.horizon)
+            .map(|t| ExtraStateCost::with_x_v(alpha, case.refs[t - 1][0] + dx, beta, case.refs[t - 1][2] + dv))
+            .collect();
+        let mut on = case.clone();
+        on.cfg.solver.unconstrained_first = true;
+        let mut off = case.clone();
+        off.cfg.solver.unconstrained_first = false;
+        let (a, lin, _) = solve(&on, &extra);
+        let (b, _, _) = solve(&off, &extra);
+        prop_assert!(a.status.is_ok() && b.status.is_ok(), "{:?} {:?}", a.status, b.status);
+        prop_assert!(!b.unconstrained && b.iterations > 0);
+        check_constraints(&on, &a, &lin)?;
+        if a.unconstrained {
+            // no constraint is active: clarabel's interior point reaches the same optimum
+            prop_assert_eq!(a.iterations, 0);
+            for (ua, ub) in a.inputs.iter().zip(&b.inputs) {
+                prop_assert!((ua[0] - ub[0]).abs() < 1e-6 && (ua[1] - ub[1]).abs() < 1e-6, "{ua:?} vs {ub:?}");
+            }
+            prop_assert!(a.slacks.iter().all(|e| *e == 0.0));
+        } else {
+            // something is active (or H is not positive definite): clarabel solved it
+            prop_assert!(a.iterations > 0);
+            prop_assert_eq!(&a.inputs, &b.inputs);
+        }
+    }
+
+    #[test]
+    fn the_unconstrained_shortcut_agrees_with_clarabel_on_lane_changes(
+        v0 in 8.0..35.0f64, dv in -1.5..1.5f64, y in -3.5..3.5f64, phi in -0.05..0.05f64,
+        w in (0.0..3.0f64, 0.0..3.0f64, -3.0..3.0f64, -2.0..2.0f64),
+        steer in -0.02..0.02f64,
+    ) {
+        // a lane-change-sized step of the default MPC (Table 4 limits), with eq. 41 terms
+        let cfg = MpcConfig::default();
+        let refs: Vec<State> = (1..=cfg.horizon).map(|t| [v0 * 0.2 * t as f64, y * t as f64 / 5.0, v0 + dv, phi]).collect();
+        let case = Case { x0: [0.0, 0.0, v0, 0.0], u_prev: [0.0, steer], ubar: vec![[0.0, steer]; cfg.horizon], refs, cfg };
+        let (alpha, beta, dx, dvo) = w;
+        let extra: Vec<ExtraStateCost> = (1..=case.cfg.horizon)
+            .map(|t| ExtraStateCost::with_x_v(alpha, case.refs[t - 1][0] + dx, beta, case.refs[t - 1][2] + dvo))
+            .collect();
+        let mut off = case.clone();
+        off.cfg.solver.unconstrained_first = false;
+        let (a, lin, _) = solve(&case, &extra);
+        let (b, _, _) = solve(&off, &extra);
+        prop_assert!(a.status.is_ok() && b.status.is_ok());
+        check_constraints(&case, &a, &lin)?;
+        prop_assert!(a.unconstrained || a.inputs == b.inputs);
+        for (ua, ub) in a.inputs.iter().zip(&b.inputs) {
+            prop_assert!((ua[0] - ub[0]).abs() < 1e-6 && (ua[1] - ub[1]).abs() < 1e-6, "{ua:?} vs {ub:?}");
+        }
+    }
+
+    #[test]
     fn slacks_vanish_when_soft_bounds_are_inactive(
         v0 in 8.0..30.0f64, dv in -2.0..2.0f64, y in -1.0..1.0f64, phi in -0.05..0.05f64,
         form in prop_oneof![Just(Formulation::Sparse), Just(Formulation::Condensed)],
@@ -325,5 +383,40 @@ fn wrong_lengths_are_errors_not_panics() {
             &[ExtraStateCost::default(); 2]
         )
         .is_err()
+    );
+}
+
+/// A gentle reference leaves every bound inactive (closed form, no clarabel iteration); a
+/// reference far ahead needs more than the acceleration bound allows, so clarabel solves
+/// it and the bound is active.
+#[test]
+fn the_shortcut_is_taken_exactly_when_no_bound_is_active() {
+    let cfg = MpcConfig::default();
+    let v0 = 20.0;
+    let case = |gain: f64| Case {
+        x0: [0.0, 0.0, v0, 0.0],
+        u_prev: [0.0, 0.0],
+        ubar: vec![[0.0, 0.0]; cfg.horizon],
+        refs: (1..=cfg.horizon)
+            .map(|t| {
+                let s = 0.2 * t as f64;
+                [v0 * s + gain * s * s, 0.1 * s, v0 + 2.0 * gain * s, 0.0]
+            })
+            .collect(),
+        cfg: cfg.clone(),
+    };
+    let (gentle, lin, _) = solve(&case(0.5), &[]);
+    assert!(gentle.status.is_ok() && gentle.unconstrained, "{gentle:?}");
+    assert_eq!(gentle.iterations, 0);
+    check_constraints(&case(0.5), &gentle, &lin).unwrap();
+    let (hard, lin, _) = solve(&case(40.0), &[]);
+    assert!(hard.status.is_ok() && !hard.unconstrained, "{hard:?}");
+    assert!(hard.iterations > 0);
+    check_constraints(&case(40.0), &hard, &lin).unwrap();
+    let a_max = cfg.limits.max_accel;
+    assert!(
+        hard.inputs.iter().any(|u| (u[0] - a_max).abs() < 1e-5),
+        "the acceleration bound is active: {:?}",
+        hard.inputs
     );
 }
