@@ -92,6 +92,15 @@ fn check_constraints(
     Ok(())
 }
 
+/// Eq. 41 terms on every stage of `case`: weight `alpha` on the position and `beta` on the
+/// speed, pulling toward the reference shifted by `dx` and `dv`.
+fn eq41_terms(case: &Case, (alpha, beta, dx, dv): (f64, f64, f64, f64)) -> Vec<ExtraStateCost> {
+    case.refs
+        .iter()
+        .map(|r| ExtraStateCost::with_x_v(alpha, r[0] + dx, beta, r[2] + dv))
+        .collect()
+}
+
 fn arb_case(form: Formulation) -> impl Strategy<Value = Case> {
     (
         (0.0..45.0f64, -4.0..4.0f64, -0.5..0.5f64),
@@ -219,10 +228,7 @@ proptest! {
         case in arb_case(Formulation::Condensed),
         w in (0.0..3.0f64, 0.0..3.0f64, -3.0..3.0f64, -2.0..2.0f64),
     ) {
-        let (alpha, beta, dx, dv) = w;
-        let extra: Vec<ExtraStateCost> = (1..=case.cfg.horizon)
-            .map(|t| ExtraStateCost::with_x_v(alpha, case.refs[t - 1][0] + dx, beta, case.refs[t - 1][2] + dv))
-            .collect();
+        let extra = eq41_terms(&case, w);
         let mut on = case.clone();
         on.cfg.solver.unconstrained_first = true;
         let mut off = case.clone();
@@ -256,10 +262,7 @@ proptest! {
         let cfg = MpcConfig::default();
         let refs: Vec<State> = (1..=cfg.horizon).map(|t| [v0 * 0.2 * t as f64, y * t as f64 / 5.0, v0 + dv, phi]).collect();
         let case = Case { x0: [0.0, 0.0, v0, 0.0], u_prev: [0.0, steer], ubar: vec![[0.0, steer]; cfg.horizon], refs, cfg };
-        let (alpha, beta, dx, dvo) = w;
-        let extra: Vec<ExtraStateCost> = (1..=case.cfg.horizon)
-            .map(|t| ExtraStateCost::with_x_v(alpha, case.refs[t - 1][0] + dx, beta, case.refs[t - 1][2] + dvo))
-            .collect();
+        let extra = eq41_terms(&case, w);
         let mut off = case.clone();
         off.cfg.solver.unconstrained_first = false;
         let (a, lin, _) = solve(&case, &extra);
