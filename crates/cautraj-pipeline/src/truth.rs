@@ -14,7 +14,7 @@ use cautraj_core::table::TABLE2_COLUMNS;
 use cautraj_core::{CaseId, FeatureTable, InteractionRisk, LaneChange};
 use cautraj_ingest::{Aggregate, ExtractConfig, extract_recording, feature_table};
 use cautraj_sim::{
-    LaneChangeLogEntry, SimOutput, Treatment, measure_interventions_one_side, resimulate,
+    LaneChangeLogEntry, SimOutput, Treatment, measure_interventions_side_only, resimulate,
     simulated_recordings, to_recording,
 };
 
@@ -132,6 +132,29 @@ fn find_case<'a>(
         .min_by(|a, b| off(a).total_cmp(&off(b)))
 }
 
+/// What the truth reads from one re-run: y, the measured treatment and every Table 2 column
+/// of the intervened case, as the extractor and `risk` find them (`None` where the case is
+/// not found again or y or T is not finite).
+fn measure_rerun(
+    sim: &SimOutput,
+    e: &LaneChangeLogEntry,
+    t: Treatment,
+    cfg: &ExtractConfig,
+    risk: &dyn InteractionRisk,
+) -> Option<(f64, f64, Vec<f64>)> {
+    let rec = to_recording(sim);
+    let ex = extract_recording(&rec, cfg);
+    let lc = find_case(&ex.lane_changes, e, sim.frame_rate as f64, 2.0)?;
+    let table = feature_table(std::slice::from_ref(lc), Aggregate::Mean, None);
+    let tv = table.column(&t.name()).ok()?[0];
+    let y = lc.outcome(risk);
+    let w: Vec<f64> = TABLE2_COLUMNS
+        .iter()
+        .map(|c| table.column(c).map_or(f64::NAN, |v| v[0]))
+        .collect();
+    (y.is_finite() && tv.is_finite()).then_some((y, tv, w))
+}
+
 /// True effects for every valid lane change of one simulated recording: the row keys, and
 /// per treatment the effect and the stage-2 responses (`None` where the re-run could not be
 /// evaluated).
@@ -155,31 +178,20 @@ pub fn recording_truth(
             log_idx.push(k);
         }
     }
-    // per re-run: y, the measured treatment and every Table 2 column of the case
-    let measure = |sim: &SimOutput, e: &LaneChangeLogEntry, t: Treatment| {
-        let rec = to_recording(sim);
-        let ex = extract_recording(&rec, cfg);
-        let lc = find_case(&ex.lane_changes, e, fr, 2.0)?;
-        let table = feature_table(std::slice::from_ref(lc), Aggregate::Mean, None);
-        let tv = table.column(&t.name()).ok()?[0];
-        let y = lc.outcome(risk);
-        let w: Vec<f64> = TABLE2_COLUMNS
-            .iter()
-            .map(|c| table.column(c).map_or(f64::NAN, |v| v[0]))
-            .collect();
-        (y.is_finite() && tv.is_finite()).then_some((y, tv, w))
-    };
+    let measure =
+        |sim: &SimOutput, e: &LaneChangeLogEntry, t: Treatment| measure_rerun(sim, e, t, cfg, risk);
     // longitudinal speeds are shifted by δ, lateral speeds by δ_lat (a lateral shift of the
     // size of a longitudinal one would push an SV into another lane)
     let (long, lat): (Vec<Treatment>, Vec<Treatment>) = treatments
         .iter()
         .partition(|t| matches!(t, Treatment::LongSpeed(_)));
     let every = cautraj_sim::recording::DECIMATION;
-    // re-runs of the intervened carriageway only: `measure` reads the tracks, which they
-    // hold exactly as full re-runs do
+    // re-runs of the intervened carriageway only, whose windows hold only that side:
+    // `measure` extracts the intervened lane change, whose own and surrounding vehicles'
+    // tracks they hold exactly as full re-runs do
     let mut pairs =
-        measure_interventions_one_side(baseline, &log_idx, &long, delta.long, every, measure);
-    pairs.extend(measure_interventions_one_side(
+        measure_interventions_side_only(baseline, &log_idx, &long, delta.long, every, measure);
+    pairs.extend(measure_interventions_side_only(
         baseline, &log_idx, &lat, delta.lat, every, measure,
     ));
     let mut out = vec![vec![None; treatments.len()]; ids.len()];
@@ -280,6 +292,62 @@ pub fn parse_treatments(names: Option<&[String]>) -> Result<Vec<Treatment>, Pipe
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The truth's measurements on windows that hold the intervened carriageway only equal
+    /// those on full re-runs, bit for bit, on both driver behaviours and both sides.
+    #[test]
+    fn side_only_reruns_measure_what_full_reruns_measure() {
+        let risk = cautraj_risk::InteractionStrength::default();
+        let cfg = ExtractConfig::default();
+        let mut compared = 0;
+        for behaviour in cautraj_sim::DriverBehaviour::ALL {
+            let sim_cfg = cautraj_sim::SimConfig {
+                duration_s: 240.0,
+                behaviour,
+                ..crate::sim_config()
+            };
+            let b = cautraj_sim::simulate(&sim_cfg, 7).unwrap();
+            let cases: Vec<usize> = (0..b.lane_changes.len()).collect();
+            let treatments = [
+                Treatment::LongSpeed(cautraj_core::Role::Ft),
+                Treatment::LatSpeed(cautraj_core::Role::Lc),
+                Treatment::LatSpeed(cautraj_core::Role::Bt),
+            ];
+            let measure = |sim: &SimOutput, e: &LaneChangeLogEntry, t: Treatment| {
+                measure_rerun(sim, e, t, &cfg, &risk)
+            };
+            let every = cautraj_sim::recording::DECIMATION;
+            let full =
+                cautraj_sim::measure_interventions(&b, &cases, &treatments, 0.3, every, measure);
+            let only =
+                measure_interventions_side_only(&b, &cases, &treatments, 0.3, every, measure);
+            // bit patterns: undefined Table 2 columns are NaN on both
+            type Bits = Option<(u64, u64, Vec<u64>)>;
+            let bits = |m: &Option<(f64, f64, Vec<f64>)>| -> Bits {
+                m.as_ref().map(|(y, t, w)| {
+                    (
+                        y.to_bits(),
+                        t.to_bits(),
+                        w.iter().map(|v| v.to_bits()).collect(),
+                    )
+                })
+            };
+            let key = |ps: &[cautraj_sim::PairMeasurement<(f64, f64, Vec<f64>)>]| {
+                ps.iter()
+                    .map(|p| (p.case, p.treatment, bits(&p.plus), bits(&p.minus)))
+                    .collect::<Vec<_>>()
+            };
+            assert_eq!(key(&full), key(&only), "{behaviour:?}");
+            let sides: std::collections::BTreeSet<u8> = full
+                .iter()
+                .filter(|p| p.plus.is_some() && p.minus.is_some())
+                .map(|p| b.lane_changes[p.case].driving_direction)
+                .collect();
+            assert_eq!(sides.len(), 2, "{behaviour:?}: cases on both sides");
+            compared += full.iter().filter(|p| p.plus.is_some()).count();
+        }
+        assert!(compared >= 20, "only {compared} measured re-runs");
+    }
 
     #[test]
     fn responses_average_per_treatment_and_skip_undefined_columns() {

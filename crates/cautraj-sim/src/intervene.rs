@@ -200,24 +200,28 @@ impl Plan {
 /// before [`Plan::first_changed_frame`]; in that case the window's rows before that frame
 /// are copied from the baseline, which a re-run repeats bit for bit (tested).
 ///
-/// With `one_side`, only the intervened vehicle's carriageway is simulated
+/// With [`Scope::OneSide`], only the intervened vehicle's carriageway is simulated
 /// ([`World::keep_direction`]) and the other side's rows are copied from the baseline, which
 /// the full re-run repeats bit for bit (the sides are independent; tested): the same rows
-/// for about half the work. The lane-change log then covers the intervened side only.
+/// for about half the work. The lane-change log then covers the intervened side only. With
+/// [`Scope::SideOnly`] the other side is left out of the output as well.
 fn rerun(
     mut w: World,
     plan: &Plan,
     baseline: &SimOutput,
     ids: &Ids,
     every: u32,
-    one_side: bool,
+    scope: Scope,
 ) -> Result<SimOutput, SimError> {
     let mut rec = Recorder::new(plan.window_start, plan.horizon).every(every);
     if w.frame + 1 > plan.window_start {
-        rec.prefill(baseline, w.frame, &ids.internal);
+        let side = (scope == Scope::SideOnly).then_some(plan.dir);
+        rec.prefill(baseline, w.frame, side, &ids.internal);
     }
-    if one_side {
+    if scope == Scope::OneSide {
         rec.fill_other_side(baseline, w.frame, plan.dir, &ids.internal);
+    }
+    if scope != Scope::Full {
         w.keep_direction(plan.dir);
     }
     while w.frame < plan.horizon {
@@ -248,7 +252,7 @@ pub fn intervene(
 ) -> Result<SimOutput, SimError> {
     let p = plan(baseline, case, treatment, delta)?;
     let w = world_before(baseline, p.first_changed_frame())?;
-    rerun(w, &p, baseline, &id_map(baseline), 1, false)
+    rerun(w, &p, baseline, &id_map(baseline), 1, Scope::Full)
 }
 
 /// Many interventions on one baseline: one pass to take all snapshots, then the short
@@ -270,7 +274,7 @@ pub fn intervene_batch_every(
     requests: &[InterventionRequest],
     every: u32,
 ) -> Vec<Result<SimOutput, SimError>> {
-    batch_impl(baseline, requests, every, false)
+    batch_impl(baseline, requests, every, Scope::Full)
 }
 
 /// [`intervene_batch_every`] simulating only the intervened vehicle's carriageway: every
@@ -282,14 +286,38 @@ pub fn intervene_batch_one_side(
     requests: &[InterventionRequest],
     every: u32,
 ) -> Vec<Result<SimOutput, SimError>> {
-    batch_impl(baseline, requests, every, true)
+    batch_impl(baseline, requests, every, Scope::OneSide)
+}
+
+/// [`intervene_batch_one_side`] whose outputs hold the intervened vehicle's carriageway
+/// only: its tracks and rows are those of a full re-run, bit for bit, and the other side's
+/// vehicles are absent (they cannot be affected by the intervention). For a caller that reads
+/// only the intervened side, such as the extraction of the intervened lane change with its
+/// surrounding vehicles, it saves copying and reading the other side's rows.
+pub fn intervene_batch_side_only(
+    baseline: &SimOutput,
+    requests: &[InterventionRequest],
+    every: u32,
+) -> Vec<Result<SimOutput, SimError>> {
+    batch_impl(baseline, requests, every, Scope::SideOnly)
+}
+
+/// What a re-run simulates and what its output holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Scope {
+    /// Both carriageways simulated and recorded.
+    Full,
+    /// The intervened carriageway simulated, the other one's rows copied from the baseline.
+    OneSide,
+    /// The intervened carriageway simulated and recorded, the other one left out.
+    SideOnly,
 }
 
 fn batch_impl(
     baseline: &SimOutput,
     requests: &[InterventionRequest],
     every: u32,
-    one_side: bool,
+    scope: Scope,
 ) -> Vec<Result<SimOutput, SimError>> {
     let plans: Vec<Result<Plan, SimError>> = requests
         .iter()
@@ -337,7 +365,7 @@ fn batch_impl(
                 .ok_or_else(|| {
                     SimError::NotApplicable(failure.clone().unwrap_or_else(|| "no snapshot".into()))
                 })?;
-            rerun(w, &p, baseline, &ids, every, one_side)
+            rerun(w, &p, baseline, &ids, every, scope)
         })
         .collect()
 }
@@ -461,7 +489,15 @@ where
     M: Send,
     F: Fn(&SimOutput, &LaneChangeLogEntry, Treatment) -> Option<M> + Sync,
 {
-    measure_impl(baseline, cases, treatments, delta, every, false, measure)
+    measure_impl(
+        baseline,
+        cases,
+        treatments,
+        delta,
+        every,
+        Scope::Full,
+        measure,
+    )
 }
 
 /// [`measure_interventions`] on re-runs of the intervened carriageway only
@@ -480,7 +516,42 @@ where
     M: Send,
     F: Fn(&SimOutput, &LaneChangeLogEntry, Treatment) -> Option<M> + Sync,
 {
-    measure_impl(baseline, cases, treatments, delta, every, true, measure)
+    measure_impl(
+        baseline,
+        cases,
+        treatments,
+        delta,
+        every,
+        Scope::OneSide,
+        measure,
+    )
+}
+
+/// [`measure_interventions`] on re-runs whose windows hold the intervened carriageway only
+/// ([`intervene_batch_side_only`]): a `measure` that reads only that side's tracks (the
+/// intervened lane change and its surrounding vehicles, as the extractor finds them) gives
+/// the same results as on full windows, with less to copy and to read.
+pub fn measure_interventions_side_only<M, F>(
+    baseline: &SimOutput,
+    cases: &[usize],
+    treatments: &[Treatment],
+    delta: f64,
+    every: u32,
+    measure: F,
+) -> Vec<PairMeasurement<M>>
+where
+    M: Send,
+    F: Fn(&SimOutput, &LaneChangeLogEntry, Treatment) -> Option<M> + Sync,
+{
+    measure_impl(
+        baseline,
+        cases,
+        treatments,
+        delta,
+        every,
+        Scope::SideOnly,
+        measure,
+    )
 }
 
 fn measure_impl<M, F>(
@@ -489,7 +560,7 @@ fn measure_impl<M, F>(
     treatments: &[Treatment],
     delta: f64,
     every: u32,
-    one_side: bool,
+    scope: Scope,
     measure: F,
 ) -> Vec<PairMeasurement<M>>
 where
@@ -511,7 +582,7 @@ where
             }
         }
     }
-    let runs = batch_impl(baseline, &reqs, every, one_side);
+    let runs = batch_impl(baseline, &reqs, every, scope);
     let mut ms: Vec<Option<M>> = runs
         .par_iter()
         .zip(reqs.par_iter())
@@ -698,7 +769,7 @@ mod tests {
                     &b,
                     &id_map(&b),
                     every,
-                    false,
+                    Scope::Full,
                 )
                 .unwrap();
                 let spliced = rerun(
@@ -707,7 +778,7 @@ mod tests {
                     &b,
                     &id_map(&b),
                     every,
-                    false,
+                    Scope::Full,
                 )
                 .unwrap();
                 assert_eq!(full.tracks, spliced.tracks, "{t:?} every {every}");
@@ -736,7 +807,7 @@ mod tests {
         let mut p = plan(&b, &case, Treatment::LongSpeed(Role::Lc), 1.0).unwrap();
         p.actions[0].idx = other.index;
         let w = world_before(&b, p.window_start).unwrap();
-        let r = rerun(w, &p, &b, &id_map(&b), 1, false).unwrap();
+        let r = rerun(w, &p, &b, &id_map(&b), 1, Scope::Full).unwrap();
         for id in [case.vehicle, case.fo, case.ft, case.bt] {
             let got: Vec<_> = r.track(id).unwrap().rows.clone();
             let want: Vec<_> = b
@@ -820,7 +891,7 @@ mod tests {
     }
 
     #[test]
-    fn one_side_reruns_hold_the_rows_of_full_reruns() {
+    fn one_side_and_side_only_reruns_hold_the_rows_of_full_reruns() {
         for behaviour in crate::DriverBehaviour::ALL {
             let cfg = SimConfig {
                 duration_s: 180.0,
@@ -870,8 +941,13 @@ mod tests {
             for every in [1, crate::recording::DECIMATION] {
                 let full = intervene_batch_every(&b, &reqs, every);
                 let one = intervene_batch_one_side(&b, &reqs, every);
-                for (q, (f, o)) in reqs.iter().zip(full.iter().zip(&one)) {
-                    let (f, o) = (f.as_ref().unwrap(), o.as_ref().unwrap());
+                let only = intervene_batch_side_only(&b, &reqs, every);
+                for (q, ((f, o), s)) in reqs.iter().zip(full.iter().zip(&one).zip(&only)) {
+                    let (f, o, s) = (
+                        f.as_ref().unwrap(),
+                        o.as_ref().unwrap(),
+                        s.as_ref().unwrap(),
+                    );
                     assert_eq!(f.tracks, o.tracks, "{behaviour:?} {q:?} every {every}");
                     assert_eq!((f.first_frame, f.last_frame), (o.first_frame, o.last_frame));
                     let side = b.lane_changes[q.case].driving_direction;
@@ -882,6 +958,17 @@ mod tests {
                         .cloned()
                         .collect();
                     assert_eq!(own, o.lane_changes);
+                    // side only: exactly the full re-run's tracks of the intervened side
+                    let own_tracks: Vec<_> = f
+                        .tracks
+                        .iter()
+                        .filter(|t| t.driving_direction == side)
+                        .cloned()
+                        .collect();
+                    assert!(own_tracks.len() < f.tracks.len(), "{behaviour:?} {q:?}");
+                    assert_eq!(own_tracks, s.tracks, "{behaviour:?} {q:?} every {every}");
+                    assert_eq!((f.first_frame, f.last_frame), (s.first_frame, s.last_frame));
+                    assert_eq!(own, s.lane_changes);
                 }
             }
         }

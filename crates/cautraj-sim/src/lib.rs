@@ -74,8 +74,9 @@ pub use highd::{
 };
 pub use intervene::{
     InterventionRequest, PairMeasurement, Treatment, TrueEffect, intervene, intervene_batch,
-    intervene_batch_every, intervene_batch_one_side, measure_interventions,
-    measure_interventions_one_side, true_effects, true_effects_measured, true_effects_measured_5hz,
+    intervene_batch_every, intervene_batch_one_side, intervene_batch_side_only,
+    measure_interventions, measure_interventions_one_side, measure_interventions_side_only,
+    true_effects, true_effects_measured, true_effects_measured_5hz,
 };
 pub use ngsim::{append_ngsim_csv, to_ngsim_csv, to_ngsim_txt};
 pub use output::{LaneChangeLogEntry, SimOutput, SimTrack, TrackRow};

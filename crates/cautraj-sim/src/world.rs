@@ -1056,9 +1056,17 @@ impl Recorder {
     /// recorder keeps) as if they had been recorded here, neighbour ids turned back into
     /// internal ones. An intervened re-run is bit-identical to its baseline before the
     /// intervention, so it only has to simulate from there on.
-    /// `internal` maps the baseline's highD ids to internal ids (`index + 1`).
-    pub fn prefill(&mut self, baseline: &SimOutput, until: i64, internal: &HashMap<u32, u32>) {
-        self.copy_rows(baseline, self.from.max(1), until, None, internal);
+    /// `internal` maps the baseline's highD ids to internal ids (`index + 1`). With `side`
+    /// (0-based driving direction), only that carriageway's rows are copied.
+    pub fn prefill(
+        &mut self,
+        baseline: &SimOutput,
+        until: i64,
+        side: Option<usize>,
+        internal: &HashMap<u32, u32>,
+    ) {
+        let keep = |d: usize| side.is_none_or(|s| s == d);
+        self.copy_rows(baseline, self.from.max(1), until, keep, internal);
     }
 
     /// Copies the baseline's rows of the carriageway other than `dir` (0-based) for the
@@ -1073,24 +1081,24 @@ impl Recorder {
         internal: &HashMap<u32, u32>,
     ) {
         let from = self.from.max(1).max(after + 1);
-        self.copy_rows(baseline, from, self.to, Some(dir), internal);
+        self.copy_rows(baseline, from, self.to, |d| d != dir, internal);
     }
 
     /// The rows of `baseline` for the frames `from..=until` that this recorder keeps, of
-    /// every track (`skip_dir = None`) or of those not driving in direction `skip_dir`.
+    /// the tracks whose 0-based driving direction passes `keep_dir`.
     fn copy_rows(
         &mut self,
         baseline: &SimOutput,
         from: i64,
         until: i64,
-        skip_dir: Option<usize>,
+        keep_dir: impl Fn(usize) -> bool,
         internal: &HashMap<u32, u32>,
     ) {
         for t in &baseline.tracks {
             if (t.final_frame() as i64) < from || (t.initial_frame() as i64) > until {
                 continue;
             }
-            if skip_dir.is_some_and(|d| t.driving_direction as usize == d + 1) {
+            if !keep_dir((t.driving_direction as usize).wrapping_sub(1)) {
                 continue;
             }
             let idx = t.index as usize;
