@@ -368,7 +368,11 @@ impl World {
         for l in &mut self.lists {
             l.clear();
         }
-        for (p, v) in self.vehicles.iter().enumerate() {
+        // in reverse: the vehicles are in arrival order, so from downstream to upstream in
+        // each lane, and reversed they come nearly sorted by position, the cheap case of
+        // the sort below (whose result does not depend on the input order: its keys are
+        // unique)
+        for (p, v) in self.vehicles.iter().enumerate().rev() {
             for j in 0..n {
                 if v.occupies(j) {
                     self.lists[v.dir * n + j].push(p);
@@ -984,9 +988,12 @@ impl World {
 
     fn check_collisions(&self, f: i64) -> Result<(), SimError> {
         for k in 0..2 {
+            // upstream first (reversed arrival order, nearly sorted by rear), sorted by
+            // (rear, index): the order a stable sort by rear of the arrival order gives
             let mut boxes: Vec<(f64, f64, f64, f64, u32)> = self
                 .vehicles
                 .iter()
+                .rev()
                 .filter(|v| v.dir == k)
                 .map(|v| {
                     (
@@ -998,7 +1005,7 @@ impl World {
                     )
                 })
                 .collect();
-            boxes.sort_by(|a, b| a.0.total_cmp(&b.0));
+            boxes.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.4.cmp(&b.4)));
             for i in 0..boxes.len() {
                 let a = boxes[i];
                 for b in &boxes[i + 1..] {
